@@ -1,0 +1,33 @@
+//! The engine's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong inside the engine, in words a script author can act on.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("{path}:{line}: {message}")]
+    Obj { path: PathBuf, line: usize, message: String },
+    #[error("cannot read {path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("cannot write image {path}: {message}")]
+    ImageWrite { path: PathBuf, message: String },
+    #[error("an image of {width} x {height} pixels is too large: {reason}")]
+    ImageTooLarge { width: u64, height: u64, reason: String },
+    #[error("plugin `{0}` is already registered")]
+    DuplicatePlugin(String),
+    #[error("a {what} named `{name}` is already registered (by plugin `{by}`)")]
+    DuplicateName { what: &'static str, name: String, by: String },
+    #[error("no {what} is registered; the shell must register one (e.g. {hint})")]
+    Missing { what: &'static str, hint: &'static str },
+    #[error("{0}")]
+    InvalidScene(String),
+    #[error("parameter error: {0}")]
+    Param(String),
+    #[error("{backend}: {message}")]
+    Backend { backend: &'static str, message: String },
+    #[error("render cancelled")]
+    Cancelled,
+}
+
+/// The engine's result type.
+pub type Result<T, E = EngineError> = std::result::Result<T, E>;

@@ -1,0 +1,41 @@
+//! The grsh engine: what every renderer, accelerator and primitive plugin agrees on.
+//!
+//! It owns the scene graph (a DAG of nodes with transforms), the backend-neutral
+//! [`geometry`] description that primitives hand to accelerators, Phong materials, point
+//! lights, the A4 camera, images with colour and depth, and the plugin traits:
+//! [`Primitive`], [`Accelerator`], [`Renderer`], [`Collider`], [`ShadowProvider`],
+//! [`Plugin`] and the typed [`Registry`].
+//!
+//! Architecture invariant: this crate names no plugin and imports no FFI, no Lua and no
+//! OpenGL. Plugins depend on it; it depends on none of them. Backends read a primitive's
+//! [`Geometry`] description; nothing here downcasts or matches on kind names.
+
+pub mod camera;
+pub mod error;
+pub mod geometry;
+pub mod image;
+pub mod lighting;
+pub mod obj;
+pub mod params;
+pub mod plugin;
+pub mod primitives;
+pub mod progress;
+pub mod scene;
+pub mod traits;
+
+pub use camera::Camera;
+pub use error::{EngineError, Result};
+pub use geometry::{Aabb, CurveSet, CustomGeometry, CustomHit, Geometry, SphereSet, TriangleMesh};
+pub use image::Image;
+pub use lighting::{Material, PointLight};
+pub use params::{ParamKind, ParamSet, ParamSpec, ParamValue};
+pub use plugin::{Plugin, PrimitiveFactory, Registry};
+pub use progress::Progress;
+pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
+pub use traits::{
+    Accelerator, Collider, Hit, Primitive, Ray, RenderContext, RenderJob, RenderOptions, Renderer,
+    SceneGeometry, ShadowProvider, TraceableScene,
+};
+
+/// Re-exported so that plugins use the same vector types as the engine.
+pub use glam;

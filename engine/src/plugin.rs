@@ -1,0 +1,153 @@
+//! Plugins and the typed registry they fill.
+//!
+//! A plugin is a value with a `build` method that registers what it provides (bevy's
+//! shape). Identity is by type: adding the same plugin twice is an error, and so is
+//! registering two things of one kind under one name.
+
+use std::any::TypeId;
+use std::sync::Arc;
+
+use crate::error::{EngineError, Result};
+use crate::params::{ParamSet, ParamSpec};
+use crate::traits::{Accelerator, Primitive, Renderer};
+
+/// Something that adds primitives, accelerators or renderers to a [`Registry`].
+pub trait Plugin: 'static {
+    /// A short name for messages, e.g. `"embree"`.
+    fn name(&self) -> &'static str;
+    fn build(&self, registry: &mut Registry) -> Result<()>;
+}
+
+/// Makes primitives of one type from checked parameters. The shell exposes each factory
+/// to scripts as `gr.<type_name>(node_name, {params})`.
+pub trait PrimitiveFactory: Send + Sync {
+    /// The script-visible name; a Lua identifier.
+    fn type_name(&self) -> &str;
+    /// One sentence for `--help`-style listings.
+    fn summary(&self) -> &str;
+    /// The parameter table; the shell checks scripts' tables against it.
+    fn params(&self) -> &[ParamSpec];
+    fn create(&self, params: &ParamSet) -> Result<Arc<dyn Primitive>>;
+}
+
+struct Entry<T: ?Sized> {
+    item: Arc<T>,
+    plugin: &'static str,
+}
+
+/// Everything registered by plugins, by kind.
+#[derive(Default)]
+pub struct Registry {
+    plugins: Vec<(TypeId, &'static str)>,
+    current: Option<&'static str>,
+    primitives: Vec<Entry<dyn PrimitiveFactory>>,
+    accelerators: Vec<Entry<dyn Accelerator>>,
+    renderers: Vec<Entry<dyn Renderer>>,
+}
+
+impl Registry {
+    pub fn new() -> Registry {
+        Registry::default()
+    }
+
+    /// Adds a plugin and runs its `build`.
+    pub fn add<P: Plugin>(&mut self, plugin: P) -> Result<&mut Registry> {
+        let id = TypeId::of::<P>();
+        if self.plugins.iter().any(|(t, _)| *t == id) {
+            return Err(EngineError::DuplicatePlugin(plugin.name().to_string()));
+        }
+        self.plugins.push((id, plugin.name()));
+        let previous = self.current.replace(plugin.name());
+        let result = plugin.build(self);
+        self.current = previous;
+        result.map(|()| self)
+    }
+
+    /// Names of the plugins added so far, in order.
+    pub fn plugin_names(&self) -> Vec<&'static str> {
+        self.plugins.iter().map(|(_, n)| *n).collect()
+    }
+
+    fn owner(&self) -> &'static str {
+        self.current.unwrap_or("<application>")
+    }
+
+    pub fn register_primitive(&mut self, factory: impl PrimitiveFactory + 'static) -> Result<()> {
+        let name = factory.type_name().to_string();
+        if let Some(e) = self.primitives.iter().find(|e| e.item.type_name() == name) {
+            return Err(EngineError::DuplicateName { what: "primitive type", name, by: e.plugin.into() });
+        }
+        let plugin = self.owner();
+        self.primitives.push(Entry { item: Arc::new(factory), plugin });
+        Ok(())
+    }
+
+    pub fn register_accelerator(&mut self, accel: impl Accelerator + 'static) -> Result<()> {
+        let name = accel.name().to_string();
+        if let Some(e) = self.accelerators.iter().find(|e| e.item.name() == name) {
+            return Err(EngineError::DuplicateName { what: "accelerator", name, by: e.plugin.into() });
+        }
+        let plugin = self.owner();
+        self.accelerators.push(Entry { item: Arc::new(accel), plugin });
+        Ok(())
+    }
+
+    pub fn register_renderer(&mut self, renderer: impl Renderer + 'static) -> Result<()> {
+        let name = renderer.name().to_string();
+        if let Some(e) = self.renderers.iter().find(|e| e.item.name() == name) {
+            return Err(EngineError::DuplicateName { what: "renderer", name, by: e.plugin.into() });
+        }
+        let plugin = self.owner();
+        self.renderers.push(Entry { item: Arc::new(renderer), plugin });
+        Ok(())
+    }
+
+    pub fn primitive_factories(&self) -> impl Iterator<Item = &Arc<dyn PrimitiveFactory>> {
+        self.primitives.iter().map(|e| &e.item)
+    }
+
+    pub fn primitive_factory(&self, type_name: &str) -> Option<&Arc<dyn PrimitiveFactory>> {
+        self.primitive_factories().find(|f| f.type_name() == type_name)
+    }
+
+    /// The first registered accelerator.
+    pub fn accelerator(&self) -> Result<Arc<dyn Accelerator>> {
+        self.accelerators
+            .first()
+            .map(|e| e.item.clone())
+            .ok_or(EngineError::Missing { what: "accelerator", hint: "the Embree plugin" })
+    }
+
+    /// The renderer of the given name, or the first registered one.
+    pub fn renderer(&self, name: Option<&str>) -> Result<Arc<dyn Renderer>> {
+        let found = match name {
+            Some(n) => self.renderers.iter().find(|e| e.item.name() == n),
+            None => self.renderers.first(),
+        };
+        found.map(|e| e.item.clone()).ok_or(EngineError::Missing { what: "renderer", hint: "the ray tracer plugin" })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct A;
+    impl Plugin for A {
+        fn name(&self) -> &'static str {
+            "a"
+        }
+        fn build(&self, _: &mut Registry) -> Result<()> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn registering_a_plugin_twice_is_an_error() {
+        let mut r = Registry::new();
+        r.add(A).unwrap();
+        let e = r.add(A).err().unwrap();
+        assert!(e.to_string().contains("already registered"), "{e}");
+        assert_eq!(r.plugin_names(), vec!["a"]);
+    }
+}

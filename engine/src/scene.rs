@@ -1,0 +1,274 @@
+//! The scene graph: a DAG of named nodes, each with a list of transform operations.
+//!
+//! A node may have many parents (instancing). Transform calls are recorded as operations
+//! rather than folded into a matrix at once, because the two eras of CS488 scripts compose
+//! them in opposite orders ([`TransformOrder`]) and the shell may only learn the era from
+//! evidence that appears later in the script. Matrices are `f64` so that the two orders
+//! can be compared to 1e-9.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use glam::{DMat4, DVec3};
+
+use crate::error::{EngineError, Result};
+use crate::lighting::Material;
+use crate::traits::Primitive;
+
+/// Index of a node in its [`SceneGraph`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct NodeId(pub u32);
+
+/// A coordinate axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+}
+
+/// One recorded transform call.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TransformOp {
+    Translate(DVec3),
+    Scale(DVec3),
+    /// Right-hand rule rotation about an axis, in degrees.
+    Rotate(Axis, f64),
+}
+
+impl TransformOp {
+    pub fn matrix(&self) -> DMat4 {
+        match *self {
+            TransformOp::Translate(t) => DMat4::from_translation(t),
+            TransformOp::Scale(s) => DMat4::from_scale(s),
+            TransformOp::Rotate(axis, deg) => {
+                let r = deg.to_radians();
+                match axis {
+                    Axis::X => DMat4::from_rotation_x(r),
+                    Axis::Y => DMat4::from_rotation_y(r),
+                    Axis::Z => DMat4::from_rotation_z(r),
+                }
+            }
+        }
+    }
+}
+
+/// How a node's recorded operations compose into its matrix.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TransformOrder {
+    /// 2016+ scripts: each call pre-multiplies, so calls apply in the order written.
+    PreMultiply,
+    /// Pre-2016 scripts: each call post-multiplies, so the last call applies first.
+    PostMultiply,
+}
+
+/// What a node is.
+#[derive(Clone)]
+pub enum NodeKind {
+    /// A plain transform node.
+    Transform,
+    /// An A3 joint: ranges in degrees (min, initial, max) about x and y. The ray tracer
+    /// treats it as a plain node.
+    Joint { x: [f64; 3], y: [f64; 3] },
+    /// A node carrying a primitive and, once set, a material.
+    Geometry { primitive: Arc<dyn Primitive>, material: Option<Material> },
+}
+
+/// One node of the graph.
+#[derive(Clone)]
+pub struct Node {
+    pub name: String,
+    pub kind: NodeKind,
+    pub ops: Vec<TransformOp>,
+    pub children: Vec<NodeId>,
+}
+
+impl Node {
+    /// The node's own matrix (parent-from-node) under the given composition order.
+    pub fn local_matrix(&self, order: TransformOrder) -> DMat4 {
+        match order {
+            TransformOrder::PreMultiply => self.ops.iter().fold(DMat4::IDENTITY, |m, op| op.matrix() * m),
+            TransformOrder::PostMultiply => self.ops.iter().fold(DMat4::IDENTITY, |m, op| m * op.matrix()),
+        }
+    }
+}
+
+/// The material used for geometry whose script never set one.
+pub const DEFAULT_MATERIAL: Material = Material {
+    kd: glam::Vec3::new(0.7, 0.7, 0.7),
+    ks: glam::Vec3::new(0.0, 0.0, 0.0),
+    shininess: 0.0,
+};
+
+/// At most this many geometry occurrences after flattening: a DAG can describe an
+/// exponential number of them, and past this it is a mistake, not a scene.
+pub const MAX_FLAT_INSTANCES: usize = 4_000_000;
+
+/// An arena of nodes. Node ids are only meaningful in the graph that made them.
+#[derive(Clone, Default)]
+pub struct SceneGraph {
+    nodes: Vec<Node>,
+}
+
+/// One geometry occurrence after flattening the DAG.
+#[derive(Clone, Debug)]
+pub struct FlatInstance {
+    /// Index into [`FlatScene::prototypes`].
+    pub prototype: usize,
+    pub world_from_object: DMat4,
+    pub material: Material,
+    pub node: NodeId,
+}
+
+/// The DAG below one root, flattened: each distinct primitive once, and every path from the
+/// root to a geometry node as an instance of it.
+#[derive(Clone, Default)]
+pub struct FlatScene {
+    pub prototypes: Vec<Arc<dyn Primitive>>,
+    pub instances: Vec<FlatInstance>,
+}
+
+impl SceneGraph {
+    pub fn new() -> SceneGraph {
+        SceneGraph::default()
+    }
+
+    pub fn add(&mut self, name: impl Into<String>, kind: NodeKind) -> NodeId {
+        let id = NodeId(self.nodes.len() as u32);
+        self.nodes.push(Node { name: name.into(), kind, ops: Vec::new(), children: Vec::new() });
+        id
+    }
+
+    pub fn node(&self, id: NodeId) -> &Node {
+        &self.nodes[id.0 as usize]
+    }
+
+    pub fn node_mut(&mut self, id: NodeId) -> &mut Node {
+        &mut self.nodes[id.0 as usize]
+    }
+
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// Records a transform operation; rejects non-finite values.
+    pub fn push_op(&mut self, id: NodeId, op: TransformOp) -> Result<()> {
+        let finite = match op {
+            TransformOp::Translate(v) | TransformOp::Scale(v) => v.is_finite(),
+            TransformOp::Rotate(_, d) => d.is_finite(),
+        };
+        if !finite {
+            return Err(EngineError::InvalidScene(format!(
+                "node `{}`: transform values must be finite numbers, got {op:?}",
+                self.node(id).name
+            )));
+        }
+        self.node_mut(id).ops.push(op);
+        Ok(())
+    }
+
+    /// Adds `child` below `parent`. Adding the same child twice is allowed (it is drawn
+    /// twice, as the course's shell did); making a cycle is an error.
+    pub fn add_child(&mut self, parent: NodeId, child: NodeId) -> Result<()> {
+        if parent == child || self.reaches(child, parent) {
+            return Err(EngineError::InvalidScene(format!(
+                "adding `{}` as a child of `{}` would make a cycle",
+                self.node(child).name,
+                self.node(parent).name
+            )));
+        }
+        self.node_mut(parent).children.push(child);
+        Ok(())
+    }
+
+    /// Whether `to` is reachable from `from` following child links.
+    fn reaches(&self, from: NodeId, to: NodeId) -> bool {
+        let mut seen = vec![false; self.nodes.len()];
+        let mut stack = vec![from];
+        while let Some(n) = stack.pop() {
+            if n == to {
+                return true;
+            }
+            if std::mem::replace(&mut seen[n.0 as usize], true) {
+                continue;
+            }
+            stack.extend(self.node(n).children.iter().copied());
+        }
+        false
+    }
+
+    /// The world matrix of every geometry occurrence below `root`, in depth-first order.
+    pub fn flatten(&self, root: NodeId, order: TransformOrder) -> Result<FlatScene> {
+        let mut flat = FlatScene::default();
+        let mut proto_index: HashMap<*const (), usize> = HashMap::new();
+        let mut stack = vec![(root, DMat4::IDENTITY)];
+        while let Some((id, parent)) = stack.pop() {
+            let node = self.node(id);
+            let world = parent * node.local_matrix(order);
+            if !world.is_finite() {
+                return Err(EngineError::InvalidScene(format!(
+                    "node `{}`: its world transform is not finite (check its scale and translate values)",
+                    node.name
+                )));
+            }
+            if let NodeKind::Geometry { primitive, material } = &node.kind {
+                if flat.instances.len() >= MAX_FLAT_INSTANCES {
+                    return Err(EngineError::InvalidScene(format!(
+                        "the scene below `{}` expands to more than {MAX_FLAT_INSTANCES} geometry instances",
+                        self.node(root).name
+                    )));
+                }
+                let key = Arc::as_ptr(primitive) as *const ();
+                let prototype = *proto_index.entry(key).or_insert_with(|| {
+                    flat.prototypes.push(primitive.clone());
+                    flat.prototypes.len() - 1
+                });
+                flat.instances.push(FlatInstance {
+                    prototype,
+                    world_from_object: world,
+                    material: material.unwrap_or(DEFAULT_MATERIAL),
+                    node: id,
+                });
+            }
+            // Reverse so that children are visited in the order they were added.
+            for &c in node.children.iter().rev() {
+                stack.push((c, world));
+            }
+        }
+        Ok(flat)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orders_compose_oppositely() {
+        let mut g = SceneGraph::new();
+        let n = g.add("n", NodeKind::Transform);
+        g.push_op(n, TransformOp::Scale(DVec3::new(2.0, 2.0, 2.0))).unwrap();
+        g.push_op(n, TransformOp::Translate(DVec3::new(1.0, 0.0, 0.0))).unwrap();
+        let p = DVec3::new(1.0, 0.0, 0.0);
+        // Pre-multiply: scale first, then translate.
+        assert_eq!(g.node(n).local_matrix(TransformOrder::PreMultiply).transform_point3(p), DVec3::new(3.0, 0.0, 0.0));
+        // Post-multiply: translate first, then scale.
+        assert_eq!(g.node(n).local_matrix(TransformOrder::PostMultiply).transform_point3(p), DVec3::new(4.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn cycles_are_rejected_and_nan_too() {
+        let mut g = SceneGraph::new();
+        let a = g.add("a", NodeKind::Transform);
+        let b = g.add("b", NodeKind::Transform);
+        g.add_child(a, b).unwrap();
+        assert!(g.add_child(b, a).unwrap_err().to_string().contains("cycle"));
+        assert!(g.add_child(a, a).is_err());
+        assert!(g.push_op(a, TransformOp::Translate(DVec3::new(f64::NAN, 0.0, 0.0))).is_err());
+        assert!(g.push_op(a, TransformOp::Rotate(Axis::X, f64::INFINITY)).is_err());
+    }
+}

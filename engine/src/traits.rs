@@ -1,0 +1,149 @@
+//! The traits plugins implement, and the plain data that crosses them.
+
+use std::sync::Arc;
+
+use glam::{DVec3, Mat4, Vec3};
+
+use crate::camera::Camera;
+use crate::error::Result;
+use crate::geometry::{Aabb, Geometry};
+use crate::image::Image;
+use crate::lighting::PointLight;
+use crate::progress::Progress;
+use crate::scene::FlatScene;
+
+/// A scene primitive: something that can describe its geometry to a backend.
+pub trait Primitive: Send + Sync {
+    /// The kind of primitive, for messages (`"sphere"`, `"mesh"`, `"torus"`).
+    fn type_name(&self) -> &str;
+    /// The backend-neutral description of its object-space geometry.
+    fn geometry(&self) -> Result<Geometry>;
+}
+
+/// A ray; `direction` need not be unit length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    pub origin: Vec3,
+    pub direction: Vec3,
+}
+
+/// The nearest hit of a ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Ray parameter: the hit is at `origin + t·direction`.
+    pub t: f32,
+    /// Index into [`SceneGeometry::instances`].
+    pub instance: u32,
+    /// Which triangle, sphere, segment or custom part of the prototype was hit.
+    pub part: u32,
+    /// Geometric normal in world space, not normalised, on whichever side the geometry
+    /// defines; shading flips it towards the viewer.
+    pub normal: Vec3,
+}
+
+/// One placed copy of a prototype.
+#[derive(Clone, Copy, Debug)]
+pub struct InstanceDesc {
+    pub prototype: usize,
+    pub world_from_object: Mat4,
+}
+
+/// Everything an accelerator needs: each distinct geometry once, and the instances that
+/// place it in the world.
+#[derive(Clone, Debug, Default)]
+pub struct SceneGeometry {
+    pub prototypes: Vec<Geometry>,
+    pub instances: Vec<InstanceDesc>,
+}
+
+impl SceneGeometry {
+    /// Describes a flattened scene: asks each distinct primitive for its geometry once.
+    pub fn from_flat(flat: &FlatScene) -> Result<SceneGeometry> {
+        let prototypes = flat.prototypes.iter().map(|p| p.geometry()).collect::<Result<Vec<_>>>()?;
+        let instances = flat
+            .instances
+            .iter()
+            .map(|i| InstanceDesc { prototype: i.prototype, world_from_object: i.world_from_object.as_mat4() })
+            .collect();
+        Ok(SceneGeometry { prototypes, instances })
+    }
+}
+
+/// A built acceleration structure, shared by all tracing threads.
+pub trait TraceableScene: Send + Sync {
+    /// The nearest hit with `t` in `[t_min, t_max]`.
+    fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit>;
+    /// Whether anything lies on the ray with `t` in `[t_min, t_max]`.
+    fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool;
+    /// Intersects many rays at once; backends may use packets. `hits.len() == rays.len()`.
+    fn intersect_many(&self, rays: &[Ray], t_min: f32, t_max: f32, hits: &mut [Option<Hit>]) {
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = self.intersect(r, t_min, t_max);
+        }
+    }
+    /// World-space bounds of everything in the scene.
+    fn bounds(&self) -> Aabb;
+}
+
+/// Builds traceable scenes from geometry descriptions.
+pub trait Accelerator: Send + Sync {
+    fn name(&self) -> &str;
+    fn build(&self, geometry: &SceneGeometry) -> Result<Box<dyn TraceableScene>>;
+    /// Called once on every thread before it traces (e.g. to set FTZ/DAZ).
+    fn prepare_thread(&self) {}
+}
+
+/// Moves hair out of an obstacle.
+pub trait Collider: Send + Sync {
+    /// Given a strand segment from `from` (outside) to `to`, returns `to` if the segment
+    /// stays outside, or a replacement end point outside the obstacle.
+    fn resolve(&self, from: DVec3, to: DVec3) -> DVec3;
+    /// Whether a world-space point lies strictly inside.
+    fn contains(&self, p: DVec3) -> bool;
+}
+
+/// Tells how much light from light `light` reaches a point through geometry the ray
+/// tracer does not trace itself (the hair's shadow cube).
+pub trait ShadowProvider: Send + Sync {
+    /// 1 when fully lit, 0 when fully shadowed.
+    fn visibility(&self, light: usize, point: Vec3) -> f32;
+}
+
+/// Options the user sets for a render.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Samples per pixel, on a stratified grid: 1, 4, 9, 16, ... (rounded down to a square).
+    pub samples_per_pixel: u32,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions { samples_per_pixel: 1 }
+    }
+}
+
+/// What to render.
+#[derive(Clone, Copy)]
+pub struct RenderJob<'a> {
+    pub scene: &'a FlatScene,
+    pub camera: Camera,
+    pub width: u32,
+    pub height: u32,
+    pub ambient: Vec3,
+    pub lights: &'a [PointLight],
+    pub options: RenderOptions,
+}
+
+/// What the renderer may use.
+#[derive(Clone, Copy)]
+pub struct RenderContext<'a> {
+    pub accelerator: &'a dyn Accelerator,
+    pub shadow_providers: &'a [Arc<dyn ShadowProvider>],
+    pub progress: &'a dyn Progress,
+}
+
+/// Turns a scene into an image.
+pub trait Renderer: Send + Sync {
+    fn name(&self) -> &str;
+    fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<Image>;
+}
