@@ -112,14 +112,36 @@ pub trait ShadowProvider: Send + Sync {
 /// Options the user sets for a render.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
-    /// Samples per pixel, on a stratified grid: 1, 4, 9, 16, ... (rounded down to a square).
+    /// Samples per pixel, on a regular grid: 1, 4, 9, 16, ... (rounded down to a square).
     pub samples_per_pixel: u32,
+    /// Whether to trace shadow rays (off only for quick previews and benchmarks).
+    pub shadows: bool,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { samples_per_pixel: 1 }
+        RenderOptions { samples_per_pixel: 1, shadows: true }
     }
+}
+
+/// What a render measured, for benchmarks and `--verbose` output.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RenderStats {
+    /// Seconds spent describing geometry and building the acceleration structure.
+    pub build_seconds: f64,
+    /// Seconds spent tracing and shading (wall time).
+    pub trace_seconds: f64,
+    pub primary_rays: u64,
+    pub shadow_rays: u64,
+    /// Threads that traced.
+    pub threads: usize,
+}
+
+/// A finished render.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    pub image: Image,
+    pub stats: RenderStats,
 }
 
 /// What to render.
@@ -145,5 +167,5 @@ pub struct RenderContext<'a> {
 /// Turns a scene into an image.
 pub trait Renderer: Send + Sync {
     fn name(&self) -> &str;
-    fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<Image>;
+    fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<RenderOutput>;
 }

@@ -1,0 +1,483 @@
+//! The `gr` module: the CS488 A4 commands, node methods, and one constructor per
+//! registered primitive factory.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use grsh_engine::glam::{DVec3, Vec3};
+use grsh_engine::primitives::{MeshPrimitive, SpherePrimitive};
+use grsh_engine::scene::Axis;
+use grsh_engine::{
+    Camera, Material, NodeId, NodeKind, ParamKind, ParamSet, ParamValue, PointLight, Primitive, PrimitiveFactory,
+    RenderContext, RenderJob, RenderOptions, TransformOp,
+};
+use mlua::{Lua, MetaMethod, MultiValue, Table, UserData, UserDataMethods, Value};
+
+use crate::args::{as_number, caller_location, describe, located, triple, Args};
+use crate::era::Era;
+use crate::progress::TerminalProgress;
+use crate::session::{RenderRecord, State};
+
+/// A node of the session's scene graph, as Lua sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct NodeRef(pub NodeId);
+
+/// A material value.
+#[derive(Clone, Copy, Debug)]
+pub struct LuaMaterial(pub Material);
+
+/// A light value.
+#[derive(Clone, Copy, Debug)]
+pub struct LuaLight(pub PointLight);
+
+impl UserData for LuaMaterial {}
+impl UserData for LuaLight {}
+
+fn state(lua: &Lua) -> mlua::Result<mlua::AppDataRefMut<'_, State>> {
+    lua.app_data_mut::<State>().ok_or_else(|| mlua::Error::RuntimeError("grsh: session state is missing".into()))
+}
+
+/// The names `gr` provides, for "did you mean" suggestions.
+const BUILTINS: &[&str] =
+    &["node", "joint", "sphere", "cube", "nh_sphere", "nh_box", "mesh", "material", "light", "render"];
+
+pub fn register(lua: &Lua) -> mlua::Result<()> {
+    let gr = lua.create_table()?;
+    gr.set("node", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.node", &["name"], a)?;
+        new_node(lua, a.string(0)?, NodeKind::Transform)
+    })?)?;
+    gr.set("joint", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.joint", &["name", "x range {min, init, max}", "y range {min, init, max}"], a)?;
+        let name = a.string(0)?;
+        let x = a.triple(1)?.to_array();
+        let y = a.triple(2)?.to_array();
+        new_node(lua, name, NodeKind::Joint { x, y })
+    })?)?;
+    gr.set("sphere", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.sphere", &["name"], a)?;
+        geometry_node(lua, a.string(0)?, Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0)))
+    })?)?;
+    gr.set("cube", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.cube", &["name"], a)?;
+        geometry_node(lua, a.string(0)?, Arc::new(MeshPrimitive::cuboid(Vec3::ZERO, 1.0)))
+    })?)?;
+    gr.set("nh_sphere", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.nh_sphere", &["name", "centre {x, y, z}", "radius"], a)?;
+        let (name, c, r) = (a.string(0)?, a.triple(1)?, a.number(2)?);
+        if r <= 0.0 {
+            return Err(a.bad(2, "a positive number"));
+        }
+        geometry_node(lua, name, Arc::new(SpherePrimitive::new(c.as_vec3(), r as f32)))
+    })?)?;
+    gr.set("nh_box", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.nh_box", &["name", "corner {x, y, z}", "size"], a)?;
+        let (name, c, r) = (a.string(0)?, a.triple(1)?, a.number(2)?);
+        if r <= 0.0 {
+            return Err(a.bad(2, "a positive number"));
+        }
+        geometry_node(lua, name, Arc::new(MeshPrimitive::cuboid(c.as_vec3(), r as f32)))
+    })?)?;
+    gr.set("mesh", lua.create_function(mesh)?)?;
+    gr.set("material", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.material", &["kd {r, g, b}", "ks {r, g, b}", "shininess"], a)?;
+        let (kd, ks, p) = (a.triple(0)?, a.triple(1)?, a.number(2)?);
+        if p < 0.0 {
+            return Err(a.bad(2, "a number of at least 0"));
+        }
+        Ok(LuaMaterial(Material { kd: kd.as_vec3(), ks: ks.as_vec3(), shininess: p as f32 }))
+    })?)?;
+    gr.set("light", lua.create_function(|lua, a: MultiValue| {
+        let a = Args::exact(lua, "gr.light", &["position {x, y, z}", "colour {r, g, b}", "falloff {c0, c1, c2}"], a)?;
+        let (p, c, f) = (a.triple(0)?, a.triple(1)?, a.triple(2)?);
+        if f.min_element() < 0.0 || f.max_element() <= 0.0 {
+            return Err(a.bad(2, "three non-negative numbers, not all zero"));
+        }
+        Ok(LuaLight(PointLight { position: p, colour: c.as_vec3(), falloff: f.as_vec3().to_array() }))
+    })?)?;
+    gr.set("render", lua.create_function(|lua, a: MultiValue| render(lua, "gr.render", a, None))?)?;
+
+    // One constructor per primitive factory that plugins registered.
+    let factories: Vec<Arc<dyn PrimitiveFactory>> = state(lua)?.registry.primitive_factories().cloned().collect();
+    for f in factories {
+        let name = f.type_name().to_string();
+        if BUILTINS.contains(&name.as_str()) {
+            return Err(mlua::Error::RuntimeError(format!(
+                "a plugin registers a primitive named `{name}`, which would hide the built-in gr.{name}"
+            )));
+        }
+        let func = lua.create_function(move |lua, a: MultiValue| plugin_primitive(lua, f.as_ref(), a))?;
+        gr.set(name, func)?;
+    }
+
+    // Unknown names are errors that suggest the nearest ones.
+    let names: Vec<String> = gr.pairs::<String, Value>().filter_map(|kv| kv.ok().map(|(k, _)| k)).collect();
+    let meta = lua.create_table()?;
+    meta.set("__index", lua.create_function(move |lua, (_t, key): (Table, Value)| -> mlua::Result<Value> {
+        let key = match key {
+            Value::String(s) => s.to_string_lossy(),
+            other => describe(&other),
+        };
+        Err(located(lua, format!("gr.{key} does not exist{}", suggest(&key, &names))))
+    })?)?;
+    gr.set_metatable(Some(meta))?;
+    lua.globals().set("gr", gr.clone())?;
+    // `require('gr')` works too, as in scripts written for other shells.
+    let loaded: Table = lua.globals().get::<Table>("package")?.get("loaded")?;
+    loaded.set("gr", gr)?;
+
+    install_era_aliases(lua)
+}
+
+/// "; did you mean gr.x or gr.y?" for names close to `key`.
+fn suggest(key: &str, names: &[String]) -> String {
+    let mut scored: Vec<(f64, &String)> =
+        names.iter().map(|n| (strsim::jaro_winkler(key, n), n)).filter(|(s, _)| *s > 0.7).collect();
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let near: Vec<String> = scored.iter().take(3).map(|(_, n)| format!("gr.{n}")).collect();
+    if near.is_empty() {
+        let mut all: Vec<&String> = names.iter().collect();
+        all.sort();
+        format!("; the gr functions are: {}", all.iter().map(|n| n.as_str()).collect::<Vec<_>>().join(", "))
+    } else {
+        format!("; did you mean {}?", near.join(" or "))
+    }
+}
+
+/// Lua 5.1 names the old scripts use, made to work on Lua 5.4, each noting era evidence.
+fn install_era_aliases(lua: &Lua) -> mlua::Result<()> {
+    let globals = lua.globals();
+    let table: Table = globals.get("table")?;
+    let string: Table = globals.get("string")?;
+    let unpack: mlua::Function = table.get("unpack")?;
+    let gmatch: mlua::Function = string.get("gmatch")?;
+
+    let u = unpack.clone();
+    globals.set("unpack", lua.create_function(move |lua, a: MultiValue| {
+        note(lua, Era::Legacy, "a call of the global `unpack`")?;
+        u.call::<MultiValue>(a)
+    })?)?;
+    let u = unpack;
+    table.set("unpack", lua.create_function(move |lua, a: MultiValue| {
+        note(lua, Era::Modern, "a call of `table.unpack`")?;
+        u.call::<MultiValue>(a)
+    })?)?;
+    string.set("gfind", lua.create_function(move |lua, a: MultiValue| {
+        note(lua, Era::Legacy, "a call of `string.gfind`")?;
+        gmatch.call::<MultiValue>(a)
+    })?)?;
+    Ok(())
+}
+
+fn note(lua: &Lua, era: Era, what: &str) -> mlua::Result<()> {
+    let loc = caller_location(lua);
+    state(lua)?.era.note(era, || format!("{what} at {loc}"));
+    Ok(())
+}
+
+fn new_node(lua: &Lua, name: String, kind: NodeKind) -> mlua::Result<NodeRef> {
+    Ok(NodeRef(state(lua)?.graph.add(name, kind)))
+}
+
+fn geometry_node(lua: &Lua, name: String, primitive: Arc<dyn Primitive>) -> mlua::Result<NodeRef> {
+    new_node(lua, name, NodeKind::Geometry { primitive, material: None })
+}
+
+/// `gr.mesh` in its three forms: `(name, 'file.obj')` (2016+), `(name, verts, faces)`
+/// (pre-2016, 0-based convex polygons) and `(meshId, name)` (2016+ A3, meshId one of
+/// 'cube', 'sphere', 'suzanne').
+fn mesh(lua: &Lua, a: MultiValue) -> mlua::Result<NodeRef> {
+    let n = a.len();
+    if n == 3 {
+        let a = Args::exact(lua, "gr.mesh", &["name", "vertices {{x, y, z}, ...}", "faces {{i, j, k, ...}, ...}"], a)?;
+        let name = a.string(0)?;
+        let prim = inline_mesh(&a)?;
+        note(lua, Era::Legacy, "an inline-table gr.mesh")?;
+        return geometry_node(lua, name, Arc::new(prim));
+    }
+    let a = Args::exact(lua, "gr.mesh", &["name", "OBJ file name"], a)?;
+    let first = a.string(0)?;
+    let second = a.string(1)?;
+    let is_obj = second.to_ascii_lowercase().ends_with(".obj");
+    if !is_obj && matches!(first.as_str(), "cube" | "sphere" | "suzanne") {
+        note(lua, Era::Modern, "the A3 form gr.mesh(meshId, name)")?;
+        let prim: Arc<dyn Primitive> = match first.as_str() {
+            "cube" => Arc::new(MeshPrimitive::cuboid(Vec3::splat(-0.5), 1.0)),
+            "sphere" => Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0)),
+            _ => {
+                return Err(located(
+                    lua,
+                    "gr.mesh: the A3 mesh 'suzanne' is not bundled with grsh; use gr.mesh(name, 'suzanne.obj') with your own copy",
+                ))
+            }
+        };
+        return geometry_node(lua, second, prim);
+    }
+    note(lua, Era::Modern, "gr.mesh of an OBJ file")?;
+    let path = resolve_obj(lua, &second)?;
+    let loaded = grsh_engine::obj::load_obj(&path).map_err(|e| located(lua, format!("gr.mesh: {e}")))?;
+    geometry_node(lua, first, Arc::new(MeshPrimitive::new(loaded)))
+}
+
+fn inline_mesh(a: &Args<'_>) -> mlua::Result<MeshPrimitive> {
+    let Value::Table(verts) = a.value(1) else { return Err(a.bad(1, "a table of vertices {{x, y, z}, ...}")) };
+    let Value::Table(faces) = a.value(2) else { return Err(a.bad(2, "a table of faces {{i, j, k, ...}, ...}")) };
+    let mut positions = Vec::with_capacity(verts.raw_len());
+    for i in 1..=verts.raw_len() {
+        let v: Value = verts.raw_get(i)?;
+        let p = triple(&v).map_err(|w| a.bad(1, &format!("a table of vertices; vertex {i} must be {w}")))?;
+        positions.push(p.as_vec3());
+    }
+    let nv = positions.len();
+    let mut polys = Vec::with_capacity(faces.raw_len());
+    for f in 1..=faces.raw_len() {
+        let Value::Table(face) = faces.raw_get::<Value>(f)? else {
+            return Err(a.bad(2, &format!("a table of faces; face {f} must be a table of vertex indices")));
+        };
+        let mut idx = Vec::with_capacity(face.raw_len());
+        for k in 1..=face.raw_len() {
+            let v: Value = face.raw_get(k)?;
+            match as_number(&v) {
+                Some(x) if x.fract() == 0.0 && x >= 0.0 && (x as usize) < nv => idx.push(x as u32),
+                _ => {
+                    return Err(a.bad(
+                        2,
+                        &format!(
+                            "a table of faces with 0-based vertex indices below {nv}; face {f} entry {k} is {}",
+                            describe(&v)
+                        ),
+                    ))
+                }
+            }
+        }
+        polys.push(idx);
+    }
+    MeshPrimitive::from_polygons(positions, &polys).map_err(|m| a.bad(2, &format!("valid faces ({m})")))
+}
+
+/// OBJ paths are relative to the working directory first, then to the script's folder.
+fn resolve_obj(lua: &Lua, name: &str) -> mlua::Result<PathBuf> {
+    let direct = PathBuf::from(name);
+    if direct.is_file() {
+        return Ok(direct);
+    }
+    let script_dir = state(lua)?.script_dir.clone();
+    let beside = script_dir.join(name);
+    if direct.is_relative() && beside.is_file() {
+        return Ok(beside);
+    }
+    Err(located(
+        lua,
+        format!(
+            "gr.mesh: cannot find OBJ file `{name}` (looked in the working directory and in {})",
+            script_dir.display()
+        ),
+    ))
+}
+
+/// `gr.<plugin type>(name, {key = value, ...})`.
+fn plugin_primitive(lua: &Lua, f: &dyn PrimitiveFactory, a: MultiValue) -> mlua::Result<NodeRef> {
+    let fname = format!("gr.{}", f.type_name());
+    let a = Args::between(lua, &fname, &["name", "parameters {key = value, ...}"], 1, a)?;
+    let name = a.string(0)?;
+    let mut given = Vec::new();
+    match a.value(1) {
+        Value::Nil => {}
+        Value::Table(t) => {
+            for pair in t.pairs::<Value, Value>() {
+                let (k, v) = pair?;
+                let Value::String(k) = k else {
+                    return Err(a.bad(1, &format!("a table with string keys (found key {})", describe(&k))));
+                };
+                let key = k.to_string_lossy();
+                let kind = f.params().iter().find(|s| s.name == key).map(|s| s.kind);
+                let value = match kind {
+                    // Unknown keys go through as-is so that the check lists the valid ones.
+                    None => ParamValue::Bool(false),
+                    Some(kind) => param_value(kind, &v)
+                        .map_err(|what| located(lua, format!("{fname}: parameter `{key}` must be {what}, got {}", describe(&v))))?,
+                };
+                given.push((key, value));
+            }
+        }
+        _ => return Err(a.bad(1, "a table of parameters")),
+    }
+    let params = ParamSet::check(f.params(), given).map_err(|e| located(lua, format!("{fname}: {e}")))?;
+    let prim = f.create(&params).map_err(|e| located(lua, format!("{fname}: {e}")))?;
+    geometry_node(lua, name, prim)
+}
+
+fn param_value(kind: ParamKind, v: &Value) -> Result<ParamValue, String> {
+    match (kind, v) {
+        (ParamKind::Number, _) => as_number(v).map(ParamValue::Number).ok_or_else(|| kind.to_string()),
+        (ParamKind::Count, _) => match as_number(v) {
+            Some(x) if x >= 1.0 && x.fract() == 0.0 => Ok(ParamValue::Count(x as u64)),
+            _ => Err(kind.to_string()),
+        },
+        (ParamKind::Bool, Value::Boolean(b)) => Ok(ParamValue::Bool(*b)),
+        (ParamKind::Text, Value::String(s)) => Ok(ParamValue::Text(s.to_string_lossy())),
+        (ParamKind::Vector, _) => triple(v).map(ParamValue::Vector),
+        _ => Err(kind.to_string()),
+    }
+}
+
+fn node_arg(a: &Args<'_>, i: usize) -> mlua::Result<NodeId> {
+    match a.value(i) {
+        Value::UserData(u) => u.borrow::<NodeRef>().map(|n| n.0).map_err(|_| a.bad(i, "a node")),
+        _ => Err(a.bad(i, "a node")),
+    }
+}
+
+/// `gr.render(root, file, w, h, eye, view, up, fov, ambient, lights)`; `node:render`
+/// passes its node as `root`.
+fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::Result<()> {
+    const NAMES: &[&str] = &[
+        "root node",
+        "file name",
+        "width",
+        "height",
+        "eye {x, y, z}",
+        "view {x, y, z}",
+        "up {x, y, z}",
+        "fov (degrees)",
+        "ambient {r, g, b}",
+        "lights {light, ...}",
+    ];
+    let names = if root.is_some() { &NAMES[1..] } else { NAMES };
+    let a = Args::exact(lua, fname, names, a)?;
+    let o = usize::from(root.is_none());
+    let root = match root {
+        Some(r) => r,
+        None => node_arg(&a, 0)?,
+    };
+    let file = a.string(o)?;
+    let (mut width, mut height) = (a.count(o + 1)?, a.count(o + 2)?);
+    let camera = Camera { eye: a.triple(o + 3)?, view: a.triple(o + 4)?, up: a.triple(o + 5)?, fov_y_degrees: a.number(o + 6)? };
+    camera.validate().map_err(|m| located(lua, format!("{fname}: {m}")))?;
+    let ambient = a.triple(o + 7)?.as_vec3();
+    let Value::Table(lt) = a.value(o + 8) else { return Err(a.bad(o + 8, "a table of lights")) };
+    let mut lights = Vec::new();
+    for i in 1..=lt.raw_len() {
+        match lt.raw_get::<Value>(i)? {
+            Value::UserData(u) if u.is::<LuaLight>() => lights.push(u.borrow::<LuaLight>()?.0),
+            other => return Err(a.bad(o + 8, &format!("a table of lights (entry {i} is {})", describe(&other)))),
+        }
+    }
+
+    let started = Instant::now();
+    let loc = caller_location(lua);
+    let (flat, registry, options) = {
+        let mut st = state(lua)?;
+        let (era, warning) = st.era.decide();
+        if let Some(w) = warning {
+            eprintln!("grsh: warning: {loc}: {w}");
+        }
+        let flat = st.graph.flatten(root, era.order()).map_err(|e| located(lua, format!("{fname}: {e}")))?;
+        (flat, st.registry.clone(), st.options.clone())
+    };
+    if let Some((w, h)) = options.size_override {
+        (width, height) = (w, h);
+    }
+    let fail = |e: grsh_engine::EngineError| located(lua, format!("{fname}: {e}"));
+    let renderer = registry.renderer(None).map_err(fail)?;
+    let accelerator = registry.accelerator().map_err(fail)?;
+    let job = RenderJob {
+        scene: &flat,
+        camera,
+        width,
+        height,
+        ambient,
+        lights: &lights,
+        options: RenderOptions { samples_per_pixel: options.samples_per_pixel, shadows: options.shadows },
+    };
+    let progress = TerminalProgress::new(options.quiet, file.clone());
+    let ctx = RenderContext { accelerator: accelerator.as_ref(), shadow_providers: &[], progress: &progress };
+    let out = renderer.render(&job, &ctx).map_err(fail)?;
+    let path = Path::new(&file);
+    out.image.write_png(path).map_err(fail)?;
+    let seconds = started.elapsed().as_secs_f64();
+    if !options.quiet {
+        eprintln!(
+            "grsh: wrote {file} ({width}x{height}, {} sample{} per pixel, {} instance{}) in {seconds:.2} s",
+            options.samples_per_pixel,
+            if options.samples_per_pixel == 1 { "" } else { "s" },
+            flat.instances.len(),
+            if flat.instances.len() == 1 { "" } else { "s" },
+        );
+    }
+    state(lua)?.renders.push(RenderRecord { file: path.to_path_buf(), width, height, stats: out.stats, seconds });
+    Ok(())
+}
+
+impl UserData for NodeRef {
+    fn add_methods<M: UserDataMethods<Self>>(m: &mut M) {
+        m.add_method("add_child", |lua, this, a: MultiValue| {
+            let a = Args::exact(lua, "node:add_child", &["child node"], a)?;
+            let child = node_arg(&a, 0)?;
+            state(lua)?.graph.add_child(this.0, child).map_err(|e| located(lua, format!("node:add_child: {e}")))
+        });
+        m.add_method("set_material", |lua, this, a: MultiValue| {
+            let a = Args::exact(lua, "node:set_material", &["material"], a)?;
+            let mat = match a.value(0) {
+                Value::UserData(u) if u.is::<LuaMaterial>() => u.borrow::<LuaMaterial>()?.0,
+                _ => return Err(a.bad(0, "a material (from gr.material)")),
+            };
+            let mut st = state(lua)?;
+            let node = st.graph.node_mut(this.0);
+            match &mut node.kind {
+                NodeKind::Geometry { material, .. } => {
+                    *material = Some(mat);
+                    Ok(())
+                }
+                _ => Err(located(
+                    lua,
+                    format!("node:set_material: `{}` is not a geometry node; only geometry nodes take materials", node.name),
+                )),
+            }
+        });
+        m.add_method("translate", |lua, this, a: MultiValue| {
+            let v = three_numbers(lua, "node:translate", a)?;
+            push_op(lua, this.0, "node:translate", TransformOp::Translate(v))
+        });
+        m.add_method("scale", |lua, this, a: MultiValue| {
+            let v = three_numbers(lua, "node:scale", a)?;
+            push_op(lua, this.0, "node:scale", TransformOp::Scale(v))
+        });
+        m.add_method("rotate", |lua, this, a: MultiValue| {
+            let a = Args::exact(lua, "node:rotate", &["axis ('x', 'y' or 'z')", "angle (degrees)"], a)?;
+            let axis = match a.string(0)?.to_ascii_lowercase().as_str() {
+                "x" => Axis::X,
+                "y" => Axis::Y,
+                "z" => Axis::Z,
+                _ => return Err(a.bad(0, "'x', 'y' or 'z'")),
+            };
+            let deg = a.number(1)?;
+            push_op(lua, this.0, "node:rotate", TransformOp::Rotate(axis, deg))
+        });
+        m.add_method("render", |lua, this, a: MultiValue| render(lua, "node:render", a, Some(this.0)));
+        m.add_method("name", |lua, this, ()| Ok(state(lua)?.graph.node(this.0).name.clone()));
+        m.add_meta_method(MetaMethod::ToString, |lua, this, ()| {
+            Ok(format!("node '{}'", state(lua)?.graph.node(this.0).name))
+        });
+        m.add_meta_method(MetaMethod::Index, |lua, _this, key: Value| -> mlua::Result<Value> {
+            let key = match &key {
+                Value::String(s) => s.to_string_lossy(),
+                other => describe(other),
+            };
+            const METHODS: &[&str] = &["add_child", "set_material", "translate", "scale", "rotate", "render", "name"];
+            let names: Vec<String> = METHODS.iter().map(|s| s.to_string()).collect();
+            let hint = suggest(&key, &names).replace("gr.", "node:");
+            Err(located(lua, format!("nodes have no method `{key}`{hint}")))
+        });
+    }
+}
+
+fn three_numbers(lua: &Lua, fname: &str, a: MultiValue) -> mlua::Result<DVec3> {
+    let a = Args::exact(lua, fname, &["x", "y", "z"], a)?;
+    Ok(DVec3::new(a.number(0)?, a.number(1)?, a.number(2)?))
+}
+
+fn push_op(lua: &Lua, id: NodeId, fname: &str, op: TransformOp) -> mlua::Result<()> {
+    state(lua)?.graph.push_op(id, op).map_err(|e| located(lua, format!("{fname}: {e}")))
+}

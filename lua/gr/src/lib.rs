@@ -1,0 +1,19 @@
+//! The `gr` Lua module and the [`Session`] that owns the Lua state.
+//!
+//! This is the composition layer: it turns a script's calls into engine values (nodes,
+//! materials, lights, primitives from registered plugins) and runs renders through the
+//! registry's renderer and accelerator. It names no plugin; the shell hands it a filled
+//! [`grsh_engine::Registry`]. Strings stop here: every argument is checked once into a
+//! typed value, and every error names the script's file and line.
+//!
+//! The API contract is `LUA-API.md` (the CS488 A4 layer, both eras) plus, for each
+//! registered primitive factory, `gr.<type_name>(name, {params})`.
+
+mod args;
+mod era;
+mod gr;
+mod progress;
+mod session;
+
+pub use era::{Era, EraSetting};
+pub use session::{RenderRecord, RunOutcome, ScriptError, Session, SessionOptions};

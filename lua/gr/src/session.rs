@@ -1,0 +1,201 @@
+//! The session: one Lua state, one scene graph, one registry, run over a script.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use grsh_engine::{Registry, RenderStats, SceneGraph};
+use mlua::{Lua, LuaOptions, MultiValue, StdLib, Value};
+
+use crate::era::{EraSetting, EraTracker};
+use crate::gr;
+
+/// What the user chose on the command line.
+#[derive(Clone, Debug)]
+pub struct SessionOptions {
+    pub era: EraSetting,
+    /// No progress bar and no summary lines.
+    pub quiet: bool,
+    /// Samples per pixel for every render (a square number: 1, 4, 9, ...).
+    pub samples_per_pixel: u32,
+    /// Render at this size instead of the size each `gr.render` asks for.
+    pub size_override: Option<(u32, u32)>,
+    /// Trace shadow rays (turned off only by benchmarks).
+    pub shadows: bool,
+}
+
+impl SessionOptions {
+    /// The `--era` flag that reproduces this setting in a child process.
+    pub fn era_flag(&self) -> Vec<String> {
+        match self.era {
+            EraSetting::Auto => vec![],
+            EraSetting::Forced(crate::Era::Legacy) => vec!["--era".into(), "legacy".into()],
+            EraSetting::Forced(crate::Era::Modern) => vec!["--era".into(), "modern".into()],
+        }
+    }
+}
+
+impl Default for SessionOptions {
+    fn default() -> Self {
+        SessionOptions { era: EraSetting::Auto, quiet: false, samples_per_pixel: 1, size_override: None, shadows: true }
+    }
+}
+
+/// One finished `gr.render`.
+#[derive(Clone, Debug)]
+pub struct RenderRecord {
+    pub file: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    pub stats: RenderStats,
+    /// Seconds for the whole call: flattening, building, tracing and writing the PNG.
+    pub seconds: f64,
+}
+
+/// What a script left behind.
+#[derive(Debug, Default)]
+pub struct RunOutcome {
+    pub renders: Vec<RenderRecord>,
+    /// The name of the node the script returned, if it returned one (A3 "puppet" scripts
+    /// return their root instead of rendering).
+    pub returned_node: Option<String>,
+}
+
+/// A script failed: the message already names the file and line.
+#[derive(Debug, thiserror::Error)]
+pub enum ScriptError {
+    #[error("cannot read script {path}: {source}")]
+    Unreadable { path: PathBuf, source: std::io::Error },
+    #[error("{message}")]
+    Lua { message: String, traceback: Option<String> },
+    #[error("cannot set up the Lua state: {0}")]
+    Setup(String),
+}
+
+/// Per-state data the `gr` functions reach through `Lua::app_data_mut`.
+pub(crate) struct State {
+    pub graph: SceneGraph,
+    pub registry: Arc<Registry>,
+    pub options: SessionOptions,
+    pub era: EraTracker,
+    pub script_dir: PathBuf,
+    pub renders: Vec<RenderRecord>,
+}
+
+/// A Lua state with the `gr` module loaded.
+pub struct Session {
+    lua: Lua,
+}
+
+impl Session {
+    pub fn new(registry: Arc<Registry>, options: SessionOptions) -> Result<Session, ScriptError> {
+        let lua = Lua::new_with(StdLib::ALL_SAFE, LuaOptions::default()).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        lua.set_app_data(State {
+            graph: SceneGraph::new(),
+            era: EraTracker::new(options.era),
+            registry,
+            options,
+            script_dir: PathBuf::from("."),
+            renders: Vec::new(),
+        });
+        gr::register(&lua).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        Ok(Session { lua })
+    }
+
+    /// Runs a script the way `lua` would: `arg[0]` is its path, `arg[1..]` and `...` the
+    /// extra arguments. The script's folder goes on `package.path` so `require` finds its
+    /// neighbours.
+    pub fn run_file(&self, path: &Path, args: &[String]) -> Result<RunOutcome, ScriptError> {
+        let source =
+            std::fs::read(path).map_err(|source| ScriptError::Unreadable { path: path.to_path_buf(), source })?;
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        self.prepare(path, &dir, args).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        if let Some(mut st) = self.lua.app_data_mut::<State>() {
+            st.script_dir = dir;
+        }
+        let argv: Vec<Value> = args
+            .iter()
+            .map(|a| self.lua.create_string(a).map(Value::String))
+            .collect::<mlua::Result<_>>()
+            .map_err(|e| ScriptError::Setup(e.to_string()))?;
+        // Skip a `#!` line like the lua interpreter does; keep the line count by leaving
+        // the newline in place.
+        let body: &[u8] = if source.starts_with(b"#") {
+            let end = source.iter().position(|&b| b == b'\n').unwrap_or(source.len());
+            &source[end..]
+        } else {
+            &source
+        };
+        let result = self
+            .lua
+            .load(body)
+            .set_name(format!("@{}", path.display()))
+            .call::<MultiValue>(MultiValue::from_iter(argv));
+        let returned = result.map_err(lua_error)?;
+        let mut outcome = RunOutcome::default();
+        if let Some(Value::UserData(u)) = returned.iter().next() {
+            if let Ok(node) = u.borrow::<gr::NodeRef>() {
+                let st = self.lua.app_data_ref::<State>();
+                outcome.returned_node = st.map(|s| s.graph.node(node.0).name.clone());
+            }
+        }
+        if let Some(mut st) = self.lua.app_data_mut::<State>() {
+            outcome.renders = std::mem::take(&mut st.renders);
+        }
+        Ok(outcome)
+    }
+
+    fn prepare(&self, path: &Path, dir: &Path, args: &[String]) -> mlua::Result<()> {
+        let globals = self.lua.globals();
+        let package: mlua::Table = globals.get("package")?;
+        let old: String = package.get("path")?;
+        let d = dir.display();
+        package.set("path", format!("{d}/?.lua;{d}/?/init.lua;{old}"))?;
+        let arg = self.lua.create_table()?;
+        arg.set(0, path.display().to_string())?;
+        for (i, a) in args.iter().enumerate() {
+            arg.set(i + 1, a.as_str())?;
+        }
+        arg.set(-1, "grsh")?;
+        globals.set("arg", arg)?;
+        Ok(())
+    }
+
+    /// The Lua state, for embedding programs that add their own modules.
+    pub fn lua(&self) -> &Lua {
+        &self.lua
+    }
+}
+
+/// Turns an mlua error into a message that starts with `file:line:` and a traceback.
+fn lua_error(e: mlua::Error) -> ScriptError {
+    let mut traceback = None;
+    let mut cur = &e;
+    loop {
+        match cur {
+            mlua::Error::CallbackError { traceback: tb, cause } => {
+                traceback.get_or_insert_with(|| tb.clone());
+                cur = cause;
+            }
+            mlua::Error::WithContext { cause, .. } => cur = cause,
+            _ => break,
+        }
+    }
+    let message = match cur {
+        mlua::Error::SyntaxError { message, .. } => format!("syntax error: {message}"),
+        mlua::Error::RuntimeError(m) => {
+            // Runtime errors raised by Lua carry their own traceback after the message.
+            if let Some((msg, tb)) = m.split_once("\nstack traceback:") {
+                traceback.get_or_insert_with(|| format!("stack traceback:{tb}"));
+                msg.to_string()
+            } else {
+                m.clone()
+            }
+        }
+        mlua::Error::MemoryError(m) => format!("out of memory: {m}"),
+        other => other.to_string(),
+    };
+    ScriptError::Lua { message, traceback }
+}

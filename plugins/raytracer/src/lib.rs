@@ -1,0 +1,236 @@
+//! The A4 ray tracer: a [`Renderer`] over any [`Accelerator`].
+//!
+//! It owns primary rays, shadow rays and CS488 A4 Phong shading; it does not know which
+//! accelerator traces (Embree in the shell, anything else in a user's binary) and imports
+//! no other plugin. Parallel over image tiles with rayon; every tracing thread is prepared
+//! by the accelerator (FTZ/DAZ for Embree) before it traces.
+//!
+//! Shading, exactly as `LUA-API.md` states it:
+//! `ambient·kd + Σ lights colour·att(d)·(kd·max(0, N·L) + ks·max(0, R·V)^p)` where `N` is
+//! the geometric normal turned towards the viewer (meshes shade with face normals on both
+//! sides), `d` the surface-to-light distance, and a light counts only when the shadow ray
+//! reaches it and every shadow provider lets it through.
+//!
+//! Parameters: none of its own; the job's [`RenderOptions`] choose samples per pixel (a
+//! regular √n × √n grid in each pixel) and whether to trace shadows.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use grsh_engine::camera::RayGenerator;
+use grsh_engine::glam::Vec3;
+use grsh_engine::{
+    EngineError, Hit, Image, Plugin, Ray, Registry, RenderContext, RenderJob, RenderOutput, RenderStats, Renderer,
+    Result, SceneGeometry, TraceableScene,
+};
+use rayon::prelude::*;
+
+/// Registers [`RayTracer`].
+#[derive(Debug, Default)]
+pub struct RayTracerPlugin;
+
+impl Plugin for RayTracerPlugin {
+    fn name(&self) -> &'static str {
+        "raytracer"
+    }
+    fn build(&self, registry: &mut Registry) -> Result<()> {
+        registry.register_renderer(RayTracer)
+    }
+}
+
+/// The A4 ray tracer.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct RayTracer;
+
+/// Tiles are square so that neighbouring rays stay coherent for the accelerator.
+const TILE: u32 = 32;
+
+/// The background: a vertical sky gradient over the world-space elevation of the ray,
+/// so it is not constant (the course asks for that) and stays put when the camera turns.
+#[inline]
+pub fn background(direction: Vec3) -> Vec3 {
+    let horizon = Vec3::new(0.78, 0.84, 0.92);
+    let zenith = Vec3::new(0.16, 0.27, 0.52);
+    let ground = Vec3::new(0.32, 0.30, 0.30);
+    let y = direction.normalize_or_zero().y;
+    if y >= 0.0 {
+        horizon.lerp(zenith, y.sqrt())
+    } else {
+        horizon.lerp(ground, (-y).sqrt().min(1.0))
+    }
+}
+
+/// Per-render constants the shading loop reads.
+struct Shading<'a> {
+    job: &'a RenderJob<'a>,
+    ctx: &'a RenderContext<'a>,
+    scene: &'a dyn TraceableScene,
+    /// Material of each accelerator instance (same order as the flat scene's instances).
+    materials: Vec<grsh_engine::Material>,
+}
+
+impl Shading<'_> {
+    /// Colour of the surface hit by `ray`, with shadow rays counted into `shadow_rays`.
+    #[inline]
+    fn shade(&self, ray: &Ray, hit: &Hit, shadow_rays: &mut u64) -> Vec3 {
+        let m = &self.materials[hit.instance as usize];
+        let p = ray.origin + ray.direction * hit.t;
+        let v = (-ray.direction).normalize();
+        let mut n = hit.normal.normalize_or_zero();
+        if n.dot(v) < 0.0 {
+            n = -n;
+        }
+        let mut colour = self.job.ambient * m.kd;
+        // Shadow rays start a little off the surface, by an amount relative to the hit
+        // point's magnitude: f32 positions have relative precision, so a fixed offset
+        // would be too small for thousand-unit scenes and too large for tiny ones.
+        let eps = 1e-4 * (1.0 + p.abs().max_element());
+        let origin = p + n * eps;
+        for (li, light) in self.job.lights.iter().enumerate() {
+            let to_light = light.position.as_vec3() - p;
+            let d = to_light.length();
+            if d <= eps {
+                continue;
+            }
+            let l = to_light / d;
+            if self.job.options.shadows {
+                *shadow_rays += 1;
+                let shadow = Ray { origin, direction: l };
+                if self.scene.occluded(&shadow, 0.0, d - 2.0 * eps) {
+                    continue;
+                }
+            }
+            let mut visibility = 1.0;
+            for provider in self.ctx.shadow_providers {
+                visibility *= provider.visibility(li, p);
+            }
+            if visibility <= 0.0 {
+                continue;
+            }
+            let n_dot_l = n.dot(l);
+            let r = 2.0 * n_dot_l * n - l;
+            let spec = r.dot(v).max(0.0).powf(m.shininess);
+            let lit = m.kd * n_dot_l.max(0.0) + m.ks * spec;
+            colour += light.colour * light.attenuation(d) * visibility * lit;
+        }
+        colour
+    }
+}
+
+impl Renderer for RayTracer {
+    fn name(&self) -> &str {
+        "raytracer"
+    }
+
+    fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<RenderOutput> {
+        job.camera.validate().map_err(EngineError::InvalidScene)?;
+        let mut image = Image::try_new(job.width, job.height)?;
+
+        let build_start = Instant::now();
+        let geometry = SceneGeometry::from_flat(job.scene)?;
+        let scene = ctx.accelerator.build(&geometry)?;
+        let build_seconds = build_start.elapsed().as_secs_f64();
+
+        let shading = Shading {
+            job,
+            ctx,
+            scene: scene.as_ref(),
+            materials: job.scene.instances.iter().map(|i| i.material).collect(),
+        };
+
+        let trace_start = Instant::now();
+        ctx.accelerator.prepare_thread();
+        rayon::broadcast(|_| ctx.accelerator.prepare_thread());
+
+        let rays = job.camera.rays(job.width, job.height);
+        let n = (job.options.samples_per_pixel.max(1) as f64).sqrt().floor() as u32;
+        let tiles_x = job.width.div_ceil(TILE);
+        let tiles_y = job.height.div_ceil(TILE);
+        let tiles: Vec<(u32, u32)> = (0..tiles_y).flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty))).collect();
+        ctx.progress.start("ray tracing", tiles.len() as u64);
+        let cancelled = AtomicBool::new(false);
+
+        let results: Vec<TileResult> = tiles
+            .par_iter()
+            .map(|&(tx, ty)| {
+                if cancelled.load(Ordering::Relaxed) || ctx.progress.cancelled() {
+                    cancelled.store(true, Ordering::Relaxed);
+                    return TileResult::default();
+                }
+                let r = render_tile(&shading, &rays, tx * TILE, ty * TILE, n);
+                ctx.progress.advance(1);
+                r
+            })
+            .collect();
+        ctx.progress.finish();
+        if cancelled.load(Ordering::Relaxed) {
+            return Err(EngineError::Cancelled);
+        }
+
+        let mut stats = RenderStats { build_seconds, threads: rayon::current_num_threads(), ..Default::default() };
+        for r in results {
+            stats.primary_rays += r.primary_rays;
+            stats.shadow_rays += r.shadow_rays;
+            for (i, (c, d)) in r.pixels.into_iter().enumerate() {
+                let x = r.x0 + i as u32 % r.w;
+                let y = r.y0 + i as u32 / r.w;
+                let idx = image.index(x, y);
+                image.colour[idx] = c;
+                image.depth[idx] = d;
+            }
+        }
+        stats.trace_seconds = trace_start.elapsed().as_secs_f64();
+        Ok(RenderOutput { image, stats })
+    }
+}
+
+#[derive(Default)]
+struct TileResult {
+    x0: u32,
+    y0: u32,
+    w: u32,
+    pixels: Vec<(Vec3, f32)>,
+    primary_rays: u64,
+    shadow_rays: u64,
+}
+
+fn render_tile(s: &Shading<'_>, gen: &RayGenerator, x0: u32, y0: u32, n: u32) -> TileResult {
+    let w = TILE.min(s.job.width - x0);
+    let h = TILE.min(s.job.height - y0);
+    let per_pixel = (n * n) as usize;
+    let mut rays = Vec::with_capacity((w * h) as usize * per_pixel);
+    for y in y0..y0 + h {
+        for x in x0..x0 + w {
+            for sy in 0..n {
+                for sx in 0..n {
+                    let fx = x as f32 + (sx as f32 + 0.5) / n as f32;
+                    let fy = y as f32 + (sy as f32 + 0.5) / n as f32;
+                    rays.push(Ray { origin: gen.origin, direction: gen.direction(fx, fy) });
+                }
+            }
+        }
+    }
+    let mut hits = vec![None; rays.len()];
+    s.scene.intersect_many(&rays, 0.0, f32::INFINITY, &mut hits);
+    let mut shadow_rays = 0;
+    let inv = 1.0 / per_pixel as f32;
+    let pixels = rays
+        .chunks_exact(per_pixel)
+        .zip(hits.chunks_exact(per_pixel))
+        .map(|(rs, hs)| {
+            let mut sum = Vec3::ZERO;
+            let mut depth = f32::INFINITY;
+            for (ray, hit) in rs.iter().zip(hs) {
+                match hit {
+                    Some(hit) => {
+                        sum += s.shade(ray, hit, &mut shadow_rays);
+                        depth = depth.min(hit.t * ray.direction.length());
+                    }
+                    None => sum += background(ray.direction),
+                }
+            }
+            (sum * inv, depth)
+        })
+        .collect();
+    TileResult { x0, y0, w, pixels, primary_rays: rays.len() as u64, shadow_rays }
+}

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The demo command: set-up, a release build, and every example scene rendered to
+# out/*.png.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+cargo build --release --locked --bins
+mkdir -p out
+root=$PWD
+for scene in examples/scenes/*.lua; do
+  echo "== $scene" >&2
+  (cd out && "$root/target/release/grsh" "$root/$scene")
+done
+echo "demo: images are in $root/out/" >&2
+ls -1 out/*.png >&2

@@ -1,0 +1,202 @@
+//! The `grsh` shell: command-line parsing, plugin wiring, and the benchmark.
+//!
+//! This crate is where plugins meet: it registers the Embree accelerator and the ray
+//! tracer into a [`Registry`], lets an embedding binary add its own plugins
+//! ([`main_with`]), and runs the script through a [`grsh_gr::Session`].
+
+mod bench;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::{Parser, Subcommand};
+use grsh_engine::Registry;
+use grsh_gr::{EraSetting, ScriptError, Session, SessionOptions};
+
+/// grsh: a ray tracer shell for hair, driven by Lua scene scripts.
+///
+/// Runs SCRIPT the way `lua` would, with the `gr` module loaded: CS488 A4 scene scripts
+/// of both eras run unmodified, and every `gr.render` call writes a PNG (relative paths
+/// are relative to the working directory). Extra arguments reach the script as `arg`
+/// and `...`.
+#[derive(Debug, Parser)]
+#[command(name = "grsh", version, args_conflicts_with_subcommands = true, after_help = AFTER_HELP)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+
+    /// The Lua scene script to run.
+    #[arg(value_name = "SCRIPT")]
+    script: Option<PathBuf>,
+
+    /// Arguments passed to the script (as `arg[1]`, `arg[2]`, ... and `...`).
+    #[arg(value_name = "ARGS", trailing_var_arg = true, allow_hyphen_values = true)]
+    args: Vec<String>,
+
+    #[command(flatten)]
+    render: RenderFlags,
+}
+
+#[derive(Debug, clap::Args)]
+struct RenderFlags {
+    /// How transform calls compose: `modern` (2016+ scripts: calls apply in the order
+    /// written), `legacy` (pre-2016 scripts: the last call applies first), or `auto`
+    /// (decided from the script: inline-table gr.mesh, global `unpack` or
+    /// `string.gfind` mean legacy; OBJ-file gr.mesh or `table.unpack` mean modern).
+    #[arg(long, value_name = "ERA", default_value = "auto", global = true)]
+    era: EraSetting,
+
+    /// Worker threads for rendering [default: one per CPU core].
+    #[arg(short = 'j', long, value_name = "N", global = true)]
+    threads: Option<usize>,
+
+    /// Print nothing but errors: no progress bar, no summary lines.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+
+    /// Samples per pixel for anti-aliasing: 1, 4, 9, 16, ... (a square grid in each pixel).
+    #[arg(short, long, value_name = "N", default_value_t = 1, value_parser = parse_samples, global = true)]
+    samples: u32,
+
+    /// Render every image at WIDTHxHEIGHT (e.g. 512x512) instead of the size the script asks for.
+    #[arg(long, value_name = "WxH", value_parser = parse_size, global = true)]
+    size: Option<(u32, u32)>,
+
+    /// Trace no shadow rays (a quicker, flatter preview).
+    #[arg(long, global = true)]
+    no_shadows: bool,
+
+    /// List the registered plugins and the primitive types they add to `gr`, then exit.
+    #[arg(long)]
+    plugins: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Measure end-to-end render times, BVH build times and rays per second.
+    ///
+    /// Renders CS488's nonhier.lua (1 sample per pixel) and macho-cows.lua (4 samples)
+    /// at 512x512 and prints, per scene: the whole process's wall time from start to PNG
+    /// written, the acceleration structure's build time, and primary and shadow rays per
+    /// second per thread (with shading).
+    Bench(bench::BenchArgs),
+}
+
+const AFTER_HELP: &str = "\
+Examples:
+  grsh scene.lua                 render every gr.render call in scene.lua
+  grsh -s 4 --size 1024x1024 scene.lua
+                                 4 samples per pixel, at 1024x1024
+  grsh --era legacy old.lua      force pre-2016 transform order
+  grsh bench                     print the speed figures
+
+Exit status: 0 on success, 1 when the script or a render fails, 2 on bad usage.";
+
+fn parse_samples(s: &str) -> Result<u32, String> {
+    let n: u32 = s.parse().map_err(|_| format!("`{s}` is not a whole number"))?;
+    let r = (n as f64).sqrt().round() as u32;
+    if n == 0 || r * r != n {
+        return Err(format!("{n} is not a square number (use 1, 4, 9, 16, ...)"));
+    }
+    Ok(n)
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT, e.g. 512x512"))?;
+    let w: u32 = w.trim().parse().map_err(|_| format!("width `{w}` is not a whole number"))?;
+    let h: u32 = h.trim().parse().map_err(|_| format!("height `{h}` is not a whole number"))?;
+    if w == 0 || h == 0 {
+        return Err("width and height must be at least 1".into());
+    }
+    Ok((w, h))
+}
+
+/// Registers the plugins that come with grsh.
+pub fn default_registry() -> grsh_engine::Result<Registry> {
+    let mut r = Registry::new();
+    r.add(grsh_embree::EmbreePlugin)?;
+    r.add(grsh_raytracer::RayTracerPlugin)?;
+    Ok(r)
+}
+
+/// Runs the shell with grsh's plugins plus whatever `extra` registers: a user's binary
+/// adds a plugin in one line, `grsh::main_with(|r| r.add(MyPlugin).map(drop))`.
+pub fn main_with(extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli, extra) {
+        Ok(code) => code,
+        Err(message) => {
+            eprintln!("grsh: error: {message}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> Result<ExitCode, String> {
+    let flags = &cli.render;
+    if let Some(n) = flags.threads {
+        if n == 0 {
+            return Err("--threads must be at least 1".into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| format!("cannot start {n} threads: {e}"))?;
+    }
+    let mut registry = default_registry().map_err(|e| e.to_string())?;
+    extra(&mut registry).map_err(|e| format!("registering plugins: {e}"))?;
+    let registry = Arc::new(registry);
+
+    if flags.plugins {
+        print_plugins(&registry);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let options = SessionOptions {
+        era: flags.era,
+        quiet: flags.quiet,
+        samples_per_pixel: flags.samples,
+        size_override: flags.size,
+        shadows: !flags.no_shadows,
+    };
+    if let Some(Command::Bench(args)) = &cli.command {
+        return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS);
+    }
+    let Some(script) = &cli.script else {
+        return Err("no script given. Usage: grsh [OPTIONS] SCRIPT [ARGS]... (see grsh --help)".into());
+    };
+    let session = Session::new(registry, options.clone()).map_err(|e| e.to_string())?;
+    match session.run_file(script, &cli.args) {
+        Ok(outcome) => {
+            if outcome.renders.is_empty() && !options.quiet {
+                match outcome.returned_node {
+                    Some(name) => eprintln!(
+                        "grsh: {} returned node `{name}` and rendered nothing; previewing A3 scripts needs the GL preview renderer, which this build does not have yet",
+                        script.display()
+                    ),
+                    None => eprintln!("grsh: {} made no gr.render call, so no image was written", script.display()),
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(ScriptError::Lua { message, traceback }) => {
+            eprintln!("grsh: error: {message}");
+            if let Some(tb) = traceback {
+                eprintln!("{}", tb.trim_end());
+            }
+            Ok(ExitCode::from(1))
+        }
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+fn print_plugins(registry: &Registry) {
+    println!("plugins: {}", registry.plugin_names().join(", "));
+    for f in registry.primitive_factories() {
+        println!("\ngr.{}(name, {{...}}): {}", f.type_name(), f.summary());
+        for p in f.params() {
+            let default = p.default.as_ref().map_or("required".to_string(), |d| format!("default {d:?}"));
+            println!("  {:<16} {} ({default}): {}", p.name, p.kind, p.doc);
+        }
+    }
+}
