@@ -1,12 +1,23 @@
-//! Adds Embree's library folder to the `grsh` binary's rpath.
+//! Build-time facts for the `grsh` binary and its end-to-end tests.
 //!
-//! `grsh-embree`'s build script finds Embree 4 (system, `EMBREE_DIR`, or the copy that
-//! `scripts/fetch-embree.sh` keeps in a cache folder) and publishes the folder as
-//! `DEP_EMBREE4_LIBDIR`. Cargo passes link arguments only to the package whose build
-//! script prints them, so each package that produces binaries linking Embree repeats this.
+//! 1. Adds Embree's library folder to the rpath. `grsh-embree`'s build script finds
+//!    Embree 4 (system, `EMBREE_DIR`, or the copy that `scripts/fetch-embree.sh` keeps in a
+//!    cache folder) and publishes the folder as `DEP_EMBREE4_LIBDIR`. Cargo passes link
+//!    arguments only to the package whose build script prints them, so each package that
+//!    produces binaries linking Embree repeats this.
+//! 2. Tells the tests whether the course fixtures in `../shared/cs488` exist: they ship
+//!    with the project's CI, not with a user's clone, and tests that need them report
+//!    themselves ignored, by name and with the reason, where they are absent.
 fn main() {
     println!("cargo:rerun-if-env-changed=DEP_EMBREE4_LIBDIR");
     if let Ok(dir) = std::env::var("DEP_EMBREE4_LIBDIR") {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+    println!("cargo:rustc-check-cfg=cfg(has_cs488)");
+    let manifest = std::path::PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap_or_default());
+    let cs488 = manifest.join("../shared/cs488");
+    println!("cargo:rerun-if-changed={}", cs488.display());
+    if cs488.join("a4-2024").is_dir() {
+        println!("cargo:rustc-cfg=has_cs488");
     }
 }

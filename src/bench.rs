@@ -134,7 +134,12 @@ pub fn run(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> R
     result
 }
 
-fn render_once(registry: &Arc<Registry>, options: SessionOptions, script: &Path, work: &Path) -> Result<RenderRecord, String> {
+fn render_once(
+    registry: &Arc<Registry>,
+    options: SessionOptions,
+    script: &Path,
+    work: &Path,
+) -> Result<RenderRecord, String> {
     let session = Session::new(registry.clone(), options).map_err(|e| e.to_string())?;
     let cwd = std::env::current_dir().map_err(|e| e.to_string())?;
     std::env::set_current_dir(work).map_err(|e| e.to_string())?;

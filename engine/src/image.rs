@@ -26,7 +26,8 @@ pub struct Image {
 impl Image {
     /// Allocates a black image with infinite depth, or says why it cannot.
     pub fn try_new(width: u32, height: u32) -> Result<Image> {
-        let too_large = |reason: String| EngineError::ImageTooLarge { width: width as u64, height: height as u64, reason };
+        let too_large =
+            |reason: String| EngineError::ImageTooLarge { width: width as u64, height: height as u64, reason };
         if width == 0 || height == 0 {
             return Err(too_large("width and height must be at least 1".into()));
         }

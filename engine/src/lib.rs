@@ -33,8 +33,8 @@ pub use plugin::{Plugin, PrimitiveFactory, Registry};
 pub use progress::Progress;
 pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
 pub use traits::{
-    Accelerator, Collider, Hit, InstanceDesc, Primitive, Ray, RenderContext, RenderJob, RenderOptions,
-    RenderOutput, RenderStats, Renderer, SceneGeometry, ShadowProvider, TraceableScene,
+    Accelerator, Collider, Hit, InstanceDesc, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput,
+    RenderStats, Renderer, SceneGeometry, ShadowProvider, TraceableScene,
 };
 
 /// Re-exported so that plugins use the same vector types as the engine.

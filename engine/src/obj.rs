@@ -91,13 +91,19 @@ fn locate_error(bytes: &[u8], err: &tobj::LoadError) -> (usize, String) {
         match tag {
             "v" => {
                 if !floats_ok(3, 7) {
-                    return (line_no, format!("a vertex (`v`) needs 3 numbers (optionally w or r g b), got `{}`", line.trim()));
+                    return (
+                        line_no,
+                        format!("a vertex (`v`) needs 3 numbers (optionally w or r g b), got `{}`", line.trim()),
+                    );
                 }
                 nv += 1;
             }
             "vt" => {
                 if !floats_ok(1, 3) {
-                    return (line_no, format!("a texture coordinate (`vt`) needs 1 to 3 numbers, got `{}`", line.trim()));
+                    return (
+                        line_no,
+                        format!("a texture coordinate (`vt`) needs 1 to 3 numbers, got `{}`", line.trim()),
+                    );
                 }
                 nt += 1;
             }
@@ -108,7 +114,7 @@ fn locate_error(bytes: &[u8], err: &tobj::LoadError) -> (usize, String) {
                 nn += 1;
             }
             "f" => {
-                if args.len() < 3 && args.len() > 0 {
+                if !args.is_empty() && args.len() < 3 {
                     continue; // Points and lines are ignored, as tobj does.
                 }
                 for a in &args {

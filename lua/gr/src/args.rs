@@ -95,10 +95,7 @@ impl<'a> Args<'a> {
             } else {
                 format!("{min} to {} arguments", names.len())
             };
-            return Err(located(
-                lua,
-                format!("{func} expects {expected} ({}), got {n}", names.join(", ")),
-            ));
+            return Err(located(lua, format!("{func} expects {expected} ({}), got {n}", names.join(", "))));
         }
         Ok(Args { lua, func, names, values })
     }

@@ -44,58 +44,83 @@ const BUILTINS: &[&str] =
 
 pub fn register(lua: &Lua) -> mlua::Result<()> {
     let gr = lua.create_table()?;
-    gr.set("node", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.node", &["name"], a)?;
-        new_node(lua, a.string(0)?, NodeKind::Transform)
-    })?)?;
-    gr.set("joint", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.joint", &["name", "x range {min, init, max}", "y range {min, init, max}"], a)?;
-        let name = a.string(0)?;
-        let x = a.triple(1)?.to_array();
-        let y = a.triple(2)?.to_array();
-        new_node(lua, name, NodeKind::Joint { x, y })
-    })?)?;
-    gr.set("sphere", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.sphere", &["name"], a)?;
-        geometry_node(lua, a.string(0)?, Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0)))
-    })?)?;
-    gr.set("cube", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.cube", &["name"], a)?;
-        geometry_node(lua, a.string(0)?, Arc::new(MeshPrimitive::cuboid(Vec3::ZERO, 1.0)))
-    })?)?;
-    gr.set("nh_sphere", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.nh_sphere", &["name", "centre {x, y, z}", "radius"], a)?;
-        let (name, c, r) = (a.string(0)?, a.triple(1)?, a.number(2)?);
-        if r <= 0.0 {
-            return Err(a.bad(2, "a positive number"));
-        }
-        geometry_node(lua, name, Arc::new(SpherePrimitive::new(c.as_vec3(), r as f32)))
-    })?)?;
-    gr.set("nh_box", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.nh_box", &["name", "corner {x, y, z}", "size"], a)?;
-        let (name, c, r) = (a.string(0)?, a.triple(1)?, a.number(2)?);
-        if r <= 0.0 {
-            return Err(a.bad(2, "a positive number"));
-        }
-        geometry_node(lua, name, Arc::new(MeshPrimitive::cuboid(c.as_vec3(), r as f32)))
-    })?)?;
+    gr.set(
+        "node",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.node", &["name"], a)?;
+            new_node(lua, a.string(0)?, NodeKind::Transform)
+        })?,
+    )?;
+    gr.set(
+        "joint",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.joint", &["name", "x range {min, init, max}", "y range {min, init, max}"], a)?;
+            let name = a.string(0)?;
+            let x = a.triple(1)?.to_array();
+            let y = a.triple(2)?.to_array();
+            new_node(lua, name, NodeKind::Joint { x, y })
+        })?,
+    )?;
+    gr.set(
+        "sphere",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.sphere", &["name"], a)?;
+            geometry_node(lua, a.string(0)?, Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0)))
+        })?,
+    )?;
+    gr.set(
+        "cube",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.cube", &["name"], a)?;
+            geometry_node(lua, a.string(0)?, Arc::new(MeshPrimitive::cuboid(Vec3::ZERO, 1.0)))
+        })?,
+    )?;
+    gr.set(
+        "nh_sphere",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.nh_sphere", &["name", "centre {x, y, z}", "radius"], a)?;
+            let (name, c, r) = (a.string(0)?, a.triple(1)?, a.number(2)?);
+            if r <= 0.0 {
+                return Err(a.bad(2, "a positive number"));
+            }
+            geometry_node(lua, name, Arc::new(SpherePrimitive::new(c.as_vec3(), r as f32)))
+        })?,
+    )?;
+    gr.set(
+        "nh_box",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.nh_box", &["name", "corner {x, y, z}", "size"], a)?;
+            let (name, c, r) = (a.string(0)?, a.triple(1)?, a.number(2)?);
+            if r <= 0.0 {
+                return Err(a.bad(2, "a positive number"));
+            }
+            geometry_node(lua, name, Arc::new(MeshPrimitive::cuboid(c.as_vec3(), r as f32)))
+        })?,
+    )?;
     gr.set("mesh", lua.create_function(mesh)?)?;
-    gr.set("material", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.material", &["kd {r, g, b}", "ks {r, g, b}", "shininess"], a)?;
-        let (kd, ks, p) = (a.triple(0)?, a.triple(1)?, a.number(2)?);
-        if p < 0.0 {
-            return Err(a.bad(2, "a number of at least 0"));
-        }
-        Ok(LuaMaterial(Material { kd: kd.as_vec3(), ks: ks.as_vec3(), shininess: p as f32 }))
-    })?)?;
-    gr.set("light", lua.create_function(|lua, a: MultiValue| {
-        let a = Args::exact(lua, "gr.light", &["position {x, y, z}", "colour {r, g, b}", "falloff {c0, c1, c2}"], a)?;
-        let (p, c, f) = (a.triple(0)?, a.triple(1)?, a.triple(2)?);
-        if f.min_element() < 0.0 || f.max_element() <= 0.0 {
-            return Err(a.bad(2, "three non-negative numbers, not all zero"));
-        }
-        Ok(LuaLight(PointLight { position: p, colour: c.as_vec3(), falloff: f.as_vec3().to_array() }))
-    })?)?;
+    gr.set(
+        "material",
+        lua.create_function(|lua, a: MultiValue| {
+            let a = Args::exact(lua, "gr.material", &["kd {r, g, b}", "ks {r, g, b}", "shininess"], a)?;
+            let (kd, ks, p) = (a.triple(0)?, a.triple(1)?, a.number(2)?);
+            if p < 0.0 {
+                return Err(a.bad(2, "a number of at least 0"));
+            }
+            Ok(LuaMaterial(Material { kd: kd.as_vec3(), ks: ks.as_vec3(), shininess: p as f32 }))
+        })?,
+    )?;
+    gr.set(
+        "light",
+        lua.create_function(|lua, a: MultiValue| {
+            let a =
+                Args::exact(lua, "gr.light", &["position {x, y, z}", "colour {r, g, b}", "falloff {c0, c1, c2}"], a)?;
+            let (p, c, f) = (a.triple(0)?, a.triple(1)?, a.triple(2)?);
+            if f.min_element() < 0.0 || f.max_element() <= 0.0 {
+                return Err(a.bad(2, "three non-negative numbers, not all zero"));
+            }
+            Ok(LuaLight(PointLight { position: p, colour: c.as_vec3(), falloff: f.as_vec3().to_array() }))
+        })?,
+    )?;
     gr.set("render", lua.create_function(|lua, a: MultiValue| render(lua, "gr.render", a, None))?)?;
 
     // One constructor per primitive factory that plugins registered.
@@ -114,13 +139,16 @@ pub fn register(lua: &Lua) -> mlua::Result<()> {
     // Unknown names are errors that suggest the nearest ones.
     let names: Vec<String> = gr.pairs::<String, Value>().filter_map(|kv| kv.ok().map(|(k, _)| k)).collect();
     let meta = lua.create_table()?;
-    meta.set("__index", lua.create_function(move |lua, (_t, key): (Table, Value)| -> mlua::Result<Value> {
-        let key = match key {
-            Value::String(s) => s.to_string_lossy(),
-            other => describe(&other),
-        };
-        Err(located(lua, format!("gr.{key} does not exist{}", suggest(&key, &names))))
-    })?)?;
+    meta.set(
+        "__index",
+        lua.create_function(move |lua, (_t, key): (Table, Value)| -> mlua::Result<Value> {
+            let key = match key {
+                Value::String(s) => s.to_string_lossy(),
+                other => describe(&other),
+            };
+            Err(located(lua, format!("gr.{key} does not exist{}", suggest(&key, &names))))
+        })?,
+    )?;
     gr.set_metatable(Some(meta))?;
     lua.globals().set("gr", gr.clone())?;
     // `require('gr')` works too, as in scripts written for other shells.
@@ -154,19 +182,28 @@ fn install_era_aliases(lua: &Lua) -> mlua::Result<()> {
     let gmatch: mlua::Function = string.get("gmatch")?;
 
     let u = unpack.clone();
-    globals.set("unpack", lua.create_function(move |lua, a: MultiValue| {
-        note(lua, Era::Legacy, "a call of the global `unpack`")?;
-        u.call::<MultiValue>(a)
-    })?)?;
+    globals.set(
+        "unpack",
+        lua.create_function(move |lua, a: MultiValue| {
+            note(lua, Era::Legacy, "a call of the global `unpack`")?;
+            u.call::<MultiValue>(a)
+        })?,
+    )?;
     let u = unpack;
-    table.set("unpack", lua.create_function(move |lua, a: MultiValue| {
-        note(lua, Era::Modern, "a call of `table.unpack`")?;
-        u.call::<MultiValue>(a)
-    })?)?;
-    string.set("gfind", lua.create_function(move |lua, a: MultiValue| {
-        note(lua, Era::Legacy, "a call of `string.gfind`")?;
-        gmatch.call::<MultiValue>(a)
-    })?)?;
+    table.set(
+        "unpack",
+        lua.create_function(move |lua, a: MultiValue| {
+            note(lua, Era::Modern, "a call of `table.unpack`")?;
+            u.call::<MultiValue>(a)
+        })?,
+    )?;
+    string.set(
+        "gfind",
+        lua.create_function(move |lua, a: MultiValue| {
+            note(lua, Era::Legacy, "a call of `string.gfind`")?;
+            gmatch.call::<MultiValue>(a)
+        })?,
+    )?;
     Ok(())
 }
 
@@ -295,8 +332,9 @@ fn plugin_primitive(lua: &Lua, f: &dyn PrimitiveFactory, a: MultiValue) -> mlua:
                 let value = match kind {
                     // Unknown keys go through as-is so that the check lists the valid ones.
                     None => ParamValue::Bool(false),
-                    Some(kind) => param_value(kind, &v)
-                        .map_err(|what| located(lua, format!("{fname}: parameter `{key}` must be {what}, got {}", describe(&v))))?,
+                    Some(kind) => param_value(kind, &v).map_err(|what| {
+                        located(lua, format!("{fname}: parameter `{key}` must be {what}, got {}", describe(&v)))
+                    })?,
                 };
                 given.push((key, value));
             }
@@ -353,7 +391,8 @@ fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::
     };
     let file = a.string(o)?;
     let (mut width, mut height) = (a.count(o + 1)?, a.count(o + 2)?);
-    let camera = Camera { eye: a.triple(o + 3)?, view: a.triple(o + 4)?, up: a.triple(o + 5)?, fov_y_degrees: a.number(o + 6)? };
+    let camera =
+        Camera { eye: a.triple(o + 3)?, view: a.triple(o + 4)?, up: a.triple(o + 5)?, fov_y_degrees: a.number(o + 6)? };
     camera.validate().map_err(|m| located(lua, format!("{fname}: {m}")))?;
     let ambient = a.triple(o + 7)?.as_vec3();
     let Value::Table(lt) = a.value(o + 8) else { return Err(a.bad(o + 8, "a table of lights")) };
@@ -432,7 +471,10 @@ impl UserData for NodeRef {
                 }
                 _ => Err(located(
                     lua,
-                    format!("node:set_material: `{}` is not a geometry node; only geometry nodes take materials", node.name),
+                    format!(
+                        "node:set_material: `{}` is not a geometry node; only geometry nodes take materials",
+                        node.name
+                    ),
                 )),
             }
         });

@@ -39,7 +39,9 @@ impl Progress for TerminalProgress {
             return;
         }
         let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
-        if let Ok(style) = ProgressStyle::with_template("{prefix} {msg} [{bar:30}] {percent:>3}% {elapsed_precise} (eta {eta})") {
+        if let Ok(style) =
+            ProgressStyle::with_template("{prefix} {msg} [{bar:30}] {percent:>3}% {elapsed_precise} (eta {eta})")
+        {
             bar.set_style(style.progress_chars("=> "));
         }
         bar.set_prefix(self.label.clone());

@@ -88,7 +88,8 @@ pub struct Session {
 
 impl Session {
     pub fn new(registry: Arc<Registry>, options: SessionOptions) -> Result<Session, ScriptError> {
-        let lua = Lua::new_with(StdLib::ALL_SAFE, LuaOptions::default()).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let lua =
+            Lua::new_with(StdLib::ALL_SAFE, LuaOptions::default()).map_err(|e| ScriptError::Setup(e.to_string()))?;
         lua.set_app_data(State {
             graph: SceneGraph::new(),
             era: EraTracker::new(options.era),

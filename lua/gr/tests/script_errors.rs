@@ -12,7 +12,8 @@ fn run(name: &str, source: &str) -> Result<grsh_gr::RunOutcome, String> {
     std::fs::create_dir_all(&dir).unwrap();
     let path: PathBuf = dir.join(format!("{name}.lua"));
     std::fs::write(&path, source).unwrap();
-    let session = Session::new(Arc::new(Registry::new()), SessionOptions { quiet: true, ..Default::default() }).unwrap();
+    let session =
+        Session::new(Arc::new(Registry::new()), SessionOptions { quiet: true, ..Default::default() }).unwrap();
     let r = session.run_file(&path, &[]).map_err(|e| match e {
         ScriptError::Lua { message, .. } => message,
         other => other.to_string(),
