@@ -21,6 +21,7 @@ pub mod plugin;
 pub mod primitives;
 pub mod progress;
 pub mod scene;
+pub mod script;
 pub mod traits;
 
 pub use camera::Camera;
@@ -28,13 +29,14 @@ pub use error::{EngineError, Result};
 pub use geometry::{Aabb, CurveSet, CustomGeometry, CustomHit, Geometry, SphereSet, TriangleMesh};
 pub use image::Image;
 pub use lighting::{Material, PointLight};
-pub use params::{ParamKind, ParamSet, ParamSpec, ParamValue};
-pub use plugin::{Plugin, PrimitiveFactory, Registry};
+pub use params::{FieldParam, ParamArg, ParamKind, ParamSet, ParamSpec, ParamValue};
+pub use plugin::{Plugin, PrimitiveContext, PrimitiveFactory, Registry};
 pub use progress::Progress;
 pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
+pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
 pub use traits::{
-    Accelerator, Collider, Hit, InstanceDesc, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput,
-    RenderStats, Renderer, SceneGeometry, ShadowProvider, TraceableScene,
+    Accelerator, Collider, ColliderFactory, ColliderShape, Hit, InstanceDesc, Primitive, Ray, RenderContext, RenderJob,
+    RenderOptions, RenderOutput, RenderStats, Renderer, SceneGeometry, ShadowProvider, TraceableScene,
 };
 
 /// Re-exported so that plugins use the same vector types as the engine.

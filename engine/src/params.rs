@@ -11,6 +11,7 @@ use std::fmt;
 use glam::DVec3;
 
 use crate::error::{EngineError, Result};
+use crate::script::{Returns, ScriptFn};
 
 /// The kind of value a parameter takes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,6 +23,9 @@ pub enum ParamKind {
     Text,
     /// Three numbers.
     Vector,
+    /// A script function returning the given shape, or a constant of that shape (a
+    /// number for `Returns::Number`, three numbers for `Returns::Vector`).
+    Field(Returns),
 }
 
 impl fmt::Display for ParamKind {
@@ -32,18 +36,72 @@ impl fmt::Display for ParamKind {
             ParamKind::Bool => "a boolean",
             ParamKind::Text => "a string",
             ParamKind::Vector => "a table of three numbers",
+            ParamKind::Field(Returns::Number) => "a number or a function returning one",
+            ParamKind::Field(Returns::Vector) => "a vector {x, y, z} or a function returning one",
+            ParamKind::Field(Returns::Planes) => "a list of planes or a function returning one",
         })
     }
 }
 
-/// A parameter's value.
-#[derive(Clone, Debug, PartialEq)]
+/// A constant parameter value.
+#[derive(Clone)]
 pub enum ParamValue {
     Number(f64),
     Count(u64),
     Bool(bool),
     Text(String),
     Vector(DVec3),
+    /// A list of planes, each a point and a normal (a constant `Returns::Planes` field).
+    Planes(Vec<[DVec3; 2]>),
+}
+
+/// What a script gave for a parameter: a constant, or (for field parameters) a function.
+#[derive(Clone)]
+pub enum ParamArg {
+    Value(ParamValue),
+    Function(ScriptFn),
+}
+
+impl From<ParamValue> for ParamArg {
+    fn from(v: ParamValue) -> ParamArg {
+        ParamArg::Value(v)
+    }
+}
+
+impl fmt::Debug for ParamArg {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamArg::Value(v) => v.fmt(f),
+            ParamArg::Function(func) => write!(f, "function {}", func.describe()),
+        }
+    }
+}
+
+impl fmt::Debug for ParamValue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ParamValue::Number(x) => write!(f, "{x}"),
+            ParamValue::Count(c) => write!(f, "{c}"),
+            ParamValue::Bool(b) => write!(f, "{b}"),
+            ParamValue::Text(s) => write!(f, "{s:?}"),
+            ParamValue::Vector(v) => write!(f, "{{{}, {}, {}}}", v.x, v.y, v.z),
+            ParamValue::Planes(p) => write!(f, "{} planes", p.len()),
+        }
+    }
+}
+
+impl PartialEq for ParamValue {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (ParamValue::Number(a), ParamValue::Number(b)) => a == b,
+            (ParamValue::Count(a), ParamValue::Count(b)) => a == b,
+            (ParamValue::Bool(a), ParamValue::Bool(b)) => a == b,
+            (ParamValue::Text(a), ParamValue::Text(b)) => a == b,
+            (ParamValue::Vector(a), ParamValue::Vector(b)) => a == b,
+            (ParamValue::Planes(a), ParamValue::Planes(b)) => a == b,
+            _ => false,
+        }
+    }
 }
 
 impl ParamValue {
@@ -54,6 +112,18 @@ impl ParamValue {
             ParamValue::Bool(_) => ParamKind::Bool,
             ParamValue::Text(_) => ParamKind::Text,
             ParamValue::Vector(_) => ParamKind::Vector,
+            ParamValue::Planes(_) => ParamKind::Field(Returns::Planes),
+        }
+    }
+
+    /// Whether this value may be given for a parameter of kind `kind`.
+    pub fn fits(&self, kind: ParamKind) -> bool {
+        match (kind, self) {
+            (ParamKind::Field(Returns::Number), ParamValue::Number(_) | ParamValue::Count(_)) => true,
+            (ParamKind::Field(Returns::Vector), ParamValue::Vector(_)) => true,
+            (ParamKind::Field(Returns::Planes), ParamValue::Planes(_)) => true,
+            (ParamKind::Number, ParamValue::Number(_) | ParamValue::Count(_)) => true,
+            (k, v) => v.kind() == k,
         }
     }
 }
@@ -77,20 +147,49 @@ impl ParamSpec {
     pub fn optional(name: &'static str, default: ParamValue, doc: &'static str) -> ParamSpec {
         ParamSpec { name, kind: default.kind(), default: Some(default), doc }
     }
+
+    /// A field parameter (constant or script function) with a constant default.
+    pub fn field(name: &'static str, returns: Returns, default: ParamValue, doc: &'static str) -> ParamSpec {
+        ParamSpec { name, kind: ParamKind::Field(returns), default: Some(default), doc }
+    }
 }
 
 /// Checked parameter values: every spec's key is present, with the right kind.
 #[derive(Clone, Debug, Default)]
 pub struct ParamSet {
-    values: BTreeMap<&'static str, ParamValue>,
+    values: BTreeMap<&'static str, ParamArg>,
+}
+
+/// A field parameter as given: a constant or a script function.
+#[derive(Clone, Copy)]
+pub enum FieldParam<'a> {
+    Const(&'a ParamValue),
+    Function(&'a ScriptFn),
 }
 
 impl ParamSet {
     /// Checks `given` against `specs`: unknown keys, wrong kinds, non-finite numbers and
     /// missing required keys are errors; absent optional keys take their defaults.
-    pub fn check(specs: &[ParamSpec], given: Vec<(String, ParamValue)>) -> Result<ParamSet> {
+    pub fn check<A: Into<ParamArg>>(specs: &[ParamSpec], given: Vec<(String, A)>) -> Result<ParamSet> {
         let mut values = BTreeMap::new();
-        for (key, value) in given {
+        for (key, arg) in given {
+            let value = match arg.into() {
+                ParamArg::Function(func) => {
+                    let Some(spec) = specs.iter().find(|s| s.name == key) else {
+                        let valid: Vec<&str> = specs.iter().map(|s| s.name).collect();
+                        return Err(EngineError::Param(format!(
+                            "unknown parameter `{key}`; valid parameters are: {}",
+                            valid.join(", ")
+                        )));
+                    };
+                    if !matches!(spec.kind, ParamKind::Field(_)) {
+                        return Err(EngineError::Param(format!("`{key}` must be {}, not a function", spec.kind)));
+                    }
+                    values.insert(spec.name, ParamArg::Function(func));
+                    continue;
+                }
+                ParamArg::Value(v) => v,
+            };
             let Some(spec) = specs.iter().find(|s| s.name == key) else {
                 let valid: Vec<&str> = specs.iter().map(|s| s.name).collect();
                 return Err(EngineError::Param(format!(
@@ -99,27 +198,30 @@ impl ParamSet {
                 )));
             };
             let value = match (spec.kind, value) {
-                (ParamKind::Number, ParamValue::Count(c)) => ParamValue::Number(c as f64),
+                (ParamKind::Number | ParamKind::Field(Returns::Number), ParamValue::Count(c)) => {
+                    ParamValue::Number(c as f64)
+                }
                 (_, v) => v,
             };
-            if value.kind() != spec.kind {
+            if !value.fits(spec.kind) {
                 return Err(EngineError::Param(format!("`{key}` must be {}, got {value:?}", spec.kind)));
             }
             let finite = match &value {
                 ParamValue::Number(x) => x.is_finite(),
                 ParamValue::Vector(v) => v.is_finite(),
+                ParamValue::Planes(p) => p.iter().all(|[a, b]| a.is_finite() && b.is_finite()),
                 _ => true,
             };
             if !finite {
                 return Err(EngineError::Param(format!("`{key}` must be finite, got {value:?}")));
             }
-            values.insert(spec.name, value);
+            values.insert(spec.name, ParamArg::Value(value));
         }
         for spec in specs {
             if !values.contains_key(spec.name) {
                 match &spec.default {
                     Some(d) => {
-                        values.insert(spec.name, d.clone());
+                        values.insert(spec.name, ParamArg::Value(d.clone()));
                     }
                     None => {
                         return Err(EngineError::Param(format!(
@@ -134,7 +236,22 @@ impl ParamSet {
     }
 
     fn get(&self, key: &str) -> Result<&ParamValue> {
-        self.values.get(key).ok_or_else(|| EngineError::Param(format!("no parameter `{key}` was declared")))
+        match self.values.get(key) {
+            Some(ParamArg::Value(v)) => Ok(v),
+            Some(ParamArg::Function(f)) => {
+                Err(EngineError::Param(format!("`{key}` is the function {}, not a constant", f.describe())))
+            }
+            None => Err(EngineError::Param(format!("no parameter `{key}` was declared"))),
+        }
+    }
+
+    /// A field parameter: the constant or the function the script gave.
+    pub fn field(&self, key: &str) -> Result<FieldParam<'_>> {
+        match self.values.get(key) {
+            Some(ParamArg::Value(v)) => Ok(FieldParam::Const(v)),
+            Some(ParamArg::Function(f)) => Ok(FieldParam::Function(f)),
+            None => Err(EngineError::Param(format!("no parameter `{key}` was declared"))),
+        }
     }
 
     pub fn number(&self, key: &str) -> Result<f64> {
@@ -187,7 +304,7 @@ mod tests {
 
     #[test]
     fn unknown_keys_list_the_valid_ones() {
-        let e = ParamSet::check(&specs(), vec![("radus".into(), ParamValue::Number(1.0))]).unwrap_err();
+        let e = ParamSet::check(&specs(), vec![("radus".to_string(), ParamValue::Number(1.0))]).unwrap_err();
         assert!(e.to_string().contains("valid parameters are: radius, segments"), "{e}");
     }
 
@@ -196,7 +313,7 @@ mod tests {
         let p = ParamSet::check(&specs(), vec![("radius".into(), ParamValue::Count(2))]).unwrap();
         assert_eq!(p.number("radius").unwrap(), 2.0);
         assert_eq!(p.count("segments").unwrap(), 16);
-        assert!(ParamSet::check(&specs(), vec![]).unwrap_err().to_string().contains("missing required"));
+        assert!(ParamSet::check::<ParamValue>(&specs(), vec![]).unwrap_err().to_string().contains("missing required"));
         assert!(ParamSet::check(&specs(), vec![("radius".into(), ParamValue::Number(f64::NAN))]).is_err());
     }
 }

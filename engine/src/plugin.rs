@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use crate::error::{EngineError, Result};
 use crate::params::{ParamSet, ParamSpec};
-use crate::traits::{Accelerator, Primitive, Renderer};
+use crate::traits::{Accelerator, Collider, ColliderFactory, ColliderShape, Primitive, Renderer};
 
 /// Something that adds primitives, accelerators or renderers to a [`Registry`].
 pub trait Plugin: 'static {
@@ -27,7 +27,13 @@ pub trait PrimitiveFactory: Send + Sync {
     fn summary(&self) -> &str;
     /// The parameter table; the shell checks scripts' tables against it.
     fn params(&self) -> &[ParamSpec];
-    fn create(&self, params: &ParamSet) -> Result<Arc<dyn Primitive>>;
+    fn create(&self, params: &ParamSet, ctx: &PrimitiveContext<'_>) -> Result<Arc<dyn Primitive>>;
+}
+
+/// What a primitive factory may use while it builds (e.g. colliders for hair).
+#[derive(Clone, Copy)]
+pub struct PrimitiveContext<'a> {
+    pub registry: &'a Registry,
 }
 
 struct Entry<T: ?Sized> {
@@ -43,6 +49,7 @@ pub struct Registry {
     primitives: Vec<Entry<dyn PrimitiveFactory>>,
     accelerators: Vec<Entry<dyn Accelerator>>,
     renderers: Vec<Entry<dyn Renderer>>,
+    colliders: Vec<Entry<dyn ColliderFactory>>,
 }
 
 impl Registry {
@@ -100,6 +107,24 @@ impl Registry {
         let plugin = self.owner();
         self.renderers.push(Entry { item: Arc::new(renderer), plugin });
         Ok(())
+    }
+
+    pub fn register_collider_factory(&mut self, factory: impl ColliderFactory + 'static) -> Result<()> {
+        let name = factory.name().to_string();
+        if let Some(e) = self.colliders.iter().find(|e| e.item.name() == name) {
+            return Err(EngineError::DuplicateName { what: "collider factory", name, by: e.plugin.into() });
+        }
+        let plugin = self.owner();
+        self.colliders.push(Entry { item: Arc::new(factory), plugin });
+        Ok(())
+    }
+
+    /// A collider for `shape` from the first factory that handles it.
+    pub fn collider(&self, shape: &ColliderShape) -> Result<Arc<dyn Collider>> {
+        self.colliders
+            .iter()
+            .find_map(|e| e.item.collider(shape))
+            .ok_or(EngineError::Missing { what: "collider for this shape", hint: "the ellipsoid plugin" })
     }
 
     pub fn primitive_factories(&self) -> impl Iterator<Item = &Arc<dyn PrimitiveFactory>> {

@@ -93,6 +93,22 @@ pub trait Accelerator: Send + Sync {
     fn prepare_thread(&self) {}
 }
 
+/// A plain description of an obstacle, for [`ColliderFactory`]s: a plugin that wants a
+/// collider (hair, for its scalp) describes the shape and never names the type that
+/// implements the collision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ColliderShape {
+    /// An axis-aligned ellipsoid in the primitive's object space.
+    Ellipsoid { centre: DVec3, radii: DVec3 },
+}
+
+/// Makes colliders for the shapes it supports.
+pub trait ColliderFactory: Send + Sync {
+    fn name(&self) -> &str;
+    /// A collider for `shape`, or `None` if this factory does not handle that shape.
+    fn collider(&self, shape: &ColliderShape) -> Option<Arc<dyn Collider>>;
+}
+
 /// Moves hair out of an obstacle.
 pub trait Collider: Send + Sync {
     /// Given a strand segment from `from` (outside) to `to`, returns `to` if the segment

@@ -45,7 +45,8 @@ mod roots;
 use std::sync::Arc;
 
 use grsh_engine::{
-    CustomGeometry, Geometry, ParamSet, ParamSpec, ParamValue, Plugin, Primitive, PrimitiveFactory, Registry, Result,
+    CustomGeometry, Geometry, ParamSet, ParamSpec, ParamValue, Plugin, Primitive, PrimitiveContext, PrimitiveFactory,
+    Registry, Result,
 };
 
 pub use crate::geometry::{TorusGeometry, PREVIEW_MAJOR_SEGMENTS, PREVIEW_MINOR_SEGMENTS};
@@ -113,7 +114,7 @@ impl PrimitiveFactory for TorusFactory {
         &self.params
     }
 
-    fn create(&self, params: &ParamSet) -> Result<Arc<dyn Primitive>> {
+    fn create(&self, params: &ParamSet, _ctx: &PrimitiveContext<'_>) -> Result<Arc<dyn Primitive>> {
         let torus = TorusPrimitive::new(params.number("major_radius")?, params.number("minor_radius")?)?;
         Ok(Arc::new(torus))
     }

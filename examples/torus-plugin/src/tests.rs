@@ -1,7 +1,9 @@
 use std::sync::Arc;
 
 use grsh_engine::glam::{DVec3, Vec3};
-use grsh_engine::{CustomGeometry, EngineError, Geometry, ParamSet, ParamValue, PrimitiveFactory, Registry};
+use grsh_engine::{
+    CustomGeometry, EngineError, Geometry, ParamSet, ParamValue, PrimitiveContext, PrimitiveFactory, Registry,
+};
 
 use super::*;
 
@@ -56,7 +58,7 @@ fn custom_torus(major: f64, minor: f64) -> Arc<dyn CustomGeometry> {
         vec![("major_radius".into(), ParamValue::Number(major)), ("minor_radius".into(), ParamValue::Number(minor))],
     )
     .unwrap();
-    let primitive = factory.create(&params).unwrap();
+    let primitive = factory.create(&params, &PrimitiveContext { registry: &Registry::new() }).unwrap();
     assert_eq!(primitive.type_name(), "torus");
     match primitive.geometry().unwrap() {
         Geometry::Custom(c) => c,
@@ -235,7 +237,7 @@ fn registering_a_second_torus_factory_is_an_error() {
 fn defaults_make_the_documented_torus() {
     let factory = TorusFactory::new();
     let params = ParamSet::check(factory.params(), vec![]).unwrap();
-    let primitive = factory.create(&params).unwrap();
+    let primitive = factory.create(&params, &PrimitiveContext { registry: &Registry::new() }).unwrap();
     let Geometry::Custom(custom) = primitive.geometry().unwrap() else { panic!("not custom geometry") };
     assert_eq!(custom.part_count(), 1);
     let b = custom.bounds(0);
@@ -253,7 +255,7 @@ fn given_parameters_are_used() {
     // Whole numbers are accepted for numbers, as scripts write them.
     let factory = TorusFactory::new();
     let params = ParamSet::check(factory.params(), vec![("major_radius".into(), ParamValue::Count(3))]).unwrap();
-    assert!(factory.create(&params).is_ok());
+    assert!(factory.create(&params, &PrimitiveContext { registry: &Registry::new() }).is_ok());
 }
 
 #[test]
@@ -276,7 +278,10 @@ fn invalid_parameters_are_errors_naming_the_parameter_and_value() {
             ],
         )
         .unwrap();
-        let err = factory.create(&params).err().unwrap_or_else(|| panic!("R = {major}, r = {minor} was accepted"));
+        let err = factory
+            .create(&params, &PrimitiveContext { registry: &Registry::new() })
+            .err()
+            .unwrap_or_else(|| panic!("R = {major}, r = {minor} was accepted"));
         assert!(matches!(err, EngineError::Param(_)), "{err:?}");
         let message = err.to_string();
         assert!(message.contains(name) && message.contains(value), "R = {major}, r = {minor}: {message}");

@@ -9,13 +9,14 @@ use grsh_engine::glam::{DVec3, Vec3};
 use grsh_engine::primitives::{MeshPrimitive, SpherePrimitive};
 use grsh_engine::scene::Axis;
 use grsh_engine::{
-    Camera, Material, NodeId, NodeKind, ParamKind, ParamSet, ParamValue, PointLight, Primitive, PrimitiveFactory,
-    RenderContext, RenderJob, RenderOptions, TransformOp,
+    Camera, Material, NodeId, NodeKind, ParamArg, ParamKind, ParamSet, ParamValue, PointLight, Primitive,
+    PrimitiveFactory, RenderContext, RenderJob, RenderOptions, Returns, TransformOp,
 };
 use mlua::{Lua, MetaMethod, MultiValue, Table, UserData, UserDataMethods, Value};
 
 use crate::args::{as_number, caller_location, describe, located, triple, Args};
 use crate::era::Era;
+use crate::field::{planes_constant, LuaField};
 use crate::progress::TerminalProgress;
 use crate::session::{RenderRecord, State};
 
@@ -331,8 +332,8 @@ fn plugin_primitive(lua: &Lua, f: &dyn PrimitiveFactory, a: MultiValue) -> mlua:
                 let kind = f.params().iter().find(|s| s.name == key).map(|s| s.kind);
                 let value = match kind {
                     // Unknown keys go through as-is so that the check lists the valid ones.
-                    None => ParamValue::Bool(false),
-                    Some(kind) => param_value(kind, &v).map_err(|what| {
+                    None => ParamArg::Value(ParamValue::Bool(false)),
+                    Some(kind) => param_arg(lua, kind, &v).map_err(|what| {
                         located(lua, format!("{fname}: parameter `{key}` must be {what}, got {}", describe(&v)))
                     })?,
                 };
@@ -342,8 +343,32 @@ fn plugin_primitive(lua: &Lua, f: &dyn PrimitiveFactory, a: MultiValue) -> mlua:
         _ => return Err(a.bad(1, "a table of parameters")),
     }
     let params = ParamSet::check(f.params(), given).map_err(|e| located(lua, format!("{fname}: {e}")))?;
-    let prim = f.create(&params).map_err(|e| located(lua, format!("{fname}: {e}")))?;
+    let registry = state(lua)?.registry.clone();
+    let ctx = grsh_engine::PrimitiveContext { registry: &registry };
+    let prim = f.create(&params, &ctx).map_err(|e| located(lua, format!("{fname}: {e}")))?;
     geometry_node(lua, name, prim)
+}
+
+/// Converts one parameter-table entry: field parameters take a Lua function, the name of
+/// a global function (as the seed passed Tcl procedure names), or a constant.
+fn param_arg(lua: &Lua, kind: ParamKind, v: &Value) -> Result<ParamArg, String> {
+    let ParamKind::Field(returns) = kind else { return param_value(kind, v).map(ParamArg::Value) };
+    let function = |f: mlua::Function, label| ParamArg::Function(Arc::new(LuaField::new(lua, f, label)));
+    match (returns, v) {
+        (_, Value::Function(f)) => Ok(function(f.clone(), None)),
+        (_, Value::String(s)) => {
+            let name = s.to_string_lossy();
+            match lua.globals().get::<Value>(name.as_str()).unwrap_or(Value::Nil) {
+                Value::Function(f) => Ok(function(f, Some(name))),
+                other => Err(format!("{kind} (`{name}` names no global function: it is {})", describe(&other))),
+            }
+        }
+        (Returns::Number, _) => param_value(ParamKind::Number, v).map(ParamArg::Value).map_err(|_| kind.to_string()),
+        (Returns::Vector, _) => triple(v).map(|t| ParamArg::Value(ParamValue::Vector(t))).map_err(|_| kind.to_string()),
+        (Returns::Planes, _) => {
+            planes_constant(v).map(|p| ParamArg::Value(ParamValue::Planes(p))).map_err(|w| format!("{kind} ({w})"))
+        }
+    }
 }
 
 fn param_value(kind: ParamKind, v: &Value) -> Result<ParamValue, String> {
@@ -356,6 +381,7 @@ fn param_value(kind: ParamKind, v: &Value) -> Result<ParamValue, String> {
         (ParamKind::Bool, Value::Boolean(b)) => Ok(ParamValue::Bool(*b)),
         (ParamKind::Text, Value::String(s)) => Ok(ParamValue::Text(s.to_string_lossy())),
         (ParamKind::Vector, _) => triple(v).map(ParamValue::Vector),
+        (ParamKind::Field(_), _) => Err(kind.to_string()),
         _ => Err(kind.to_string()),
     }
 }

@@ -11,6 +11,7 @@
 
 mod args;
 mod era;
+mod field;
 mod gr;
 mod progress;
 mod session;
