@@ -236,7 +236,7 @@ fn registering_a_second_torus_factory_is_an_error() {
 #[test]
 fn defaults_make_the_documented_torus() {
     let factory = TorusFactory::new();
-    let params = ParamSet::check(factory.params(), vec![]).unwrap();
+    let params = ParamSet::check::<ParamValue>(factory.params(), vec![]).unwrap();
     let primitive = factory.create(&params, &PrimitiveContext { registry: &Registry::new() }).unwrap();
     let Geometry::Custom(custom) = primitive.geometry().unwrap() else { panic!("not custom geometry") };
     assert_eq!(custom.part_count(), 1);
