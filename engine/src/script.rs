@@ -9,7 +9,7 @@
 //! follicle it was.
 
 use std::fmt;
-use std::sync::Arc;
+use std::rc::Rc;
 
 /// The shape of a script function's result.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,5 +79,5 @@ pub trait ScriptFunction {
     }
 }
 
-/// A shared handle to a script function.
-pub type ScriptFn = Arc<dyn ScriptFunction>;
+/// A shared handle to a script function (`Rc`: script functions stay on their thread).
+pub type ScriptFn = Rc<dyn ScriptFunction>;

@@ -353,7 +353,7 @@ fn plugin_primitive(lua: &Lua, f: &dyn PrimitiveFactory, a: MultiValue) -> mlua:
 /// a global function (as the seed passed Tcl procedure names), or a constant.
 fn param_arg(lua: &Lua, kind: ParamKind, v: &Value) -> Result<ParamArg, String> {
     let ParamKind::Field(returns) = kind else { return param_value(kind, v).map(ParamArg::Value) };
-    let function = |f: mlua::Function, label| ParamArg::Function(Arc::new(LuaField::new(lua, f, label)));
+    let function = |f: mlua::Function, label| ParamArg::Function(std::rc::Rc::new(LuaField::new(lua, f, label)));
     match (returns, v) {
         (_, Value::Function(f)) => Ok(function(f.clone(), None)),
         (_, Value::String(s)) => {
