@@ -32,3 +32,73 @@ impl PointLight {
         }
     }
 }
+
+/// The hair lighting model's two coefficients at a strand point (the seed's
+/// `HairLightModel`, after LeBlanc et al. 1991): a fibre has no normal, so the brightest
+/// of the planes containing the tangent is taken.
+///
+/// With θ the angle between the direction to the light and the tangent, and φ the angle
+/// between the direction to the eye and the tangent, the diffuse coefficient is `sin θ`
+/// and the specular base is `cos(π − φ − θ)`, clamped at 0 (raise it to the material's
+/// exponent). All three vectors must be unit length; the tangent's sign does not matter
+/// for the diffuse term and flips both angles for the specular one, which leaves
+/// `cos(π − φ − θ)` unchanged.
+#[inline]
+pub fn hair_coefficients(tangent: Vec3, to_light: Vec3, to_eye: Vec3) -> (f32, f32) {
+    let cos_t = tangent.dot(to_light).clamp(-1.0, 1.0);
+    let cos_p = tangent.dot(to_eye).clamp(-1.0, 1.0);
+    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+    let sin_p = (1.0 - cos_p * cos_p).max(0.0).sqrt();
+    // cos(π − φ − θ) = −cos(φ + θ) = sin φ sin θ − cos φ cos θ.
+    let spec = (sin_p * sin_t - cos_p * cos_t).max(0.0);
+    (sin_t, spec)
+}
+
+/// The full hair colour at a strand point: `ambient·colour` plus, for each light that
+/// reaches the point (`visible[i]`, with the light's attenuation already in
+/// `light_colours[i]`), `colour·sin θ + specular·cosⁿ(π − φ − θ)`. A point in shadow
+/// from every light gets the ambient term only.
+pub fn hair_colour(
+    colour: Vec3,
+    specular: Vec3,
+    exponent: f32,
+    ambient: Vec3,
+    tangent: Vec3,
+    to_eye: Vec3,
+    lights: impl IntoIterator<Item = (Vec3, Vec3)>,
+) -> Vec3 {
+    let mut c = ambient * colour;
+    for (to_light, light_colour) in lights {
+        let (diffuse, spec) = hair_coefficients(tangent, to_light, to_eye);
+        c += light_colour * (colour * diffuse + specular * spec.powf(exponent));
+    }
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hair_coefficients_follow_the_formula() {
+        let t = Vec3::X;
+        // Light perpendicular to the fibre: full diffuse.
+        let (d, _) = hair_coefficients(t, Vec3::Y, Vec3::Y);
+        assert!((d - 1.0).abs() < 1e-6);
+        // Light along the fibre: no diffuse.
+        assert!(hair_coefficients(t, Vec3::X, Vec3::Y).0.abs() < 1e-6);
+        // Mirror configuration: θ + φ = π gives the peak highlight.
+        let l = Vec3::new(0.5f32.sqrt(), 0.5f32.sqrt(), 0.0);
+        let e = Vec3::new(-(0.5f32.sqrt()), 0.5f32.sqrt(), 0.0);
+        let (_, s) = hair_coefficients(t, l, e);
+        assert!((s - 1.0).abs() < 1e-6, "{s}");
+        // Against the formula at arbitrary angles.
+        for (a, b) in [(0.3f32, 2.0f32), (1.0, 1.2), (2.5, 0.4)] {
+            let l = Vec3::new(a.cos(), a.sin(), 0.0);
+            let e = Vec3::new(b.cos(), 0.0, b.sin());
+            let (d, s) = hair_coefficients(t, l, e);
+            assert!((d - a.sin()).abs() < 1e-5);
+            assert!((s - (std::f32::consts::PI - a - b).cos().max(0.0)).abs() < 1e-5);
+        }
+    }
+}

@@ -182,6 +182,48 @@ impl SceneGraph {
         Ok(())
     }
 
+    /// The nodes that have `id` as a child (once each, in id order).
+    pub fn parents_of(&self, id: NodeId) -> Vec<NodeId> {
+        (0..self.nodes.len() as u32).map(NodeId).filter(|&p| self.node(p).children.contains(&id)).collect()
+    }
+
+    /// The world matrix of `id` along every path from a parentless node down to it (one
+    /// entry for a node that is not instanced), or an error past `limit` paths.
+    pub fn world_matrices(&self, id: NodeId, order: TransformOrder, limit: usize) -> Result<Vec<DMat4>> {
+        let mut parents: Vec<Vec<NodeId>> = vec![Vec::new(); self.nodes.len()];
+        for (p, n) in self.nodes.iter().enumerate() {
+            for &c in &n.children {
+                if !parents[c.0 as usize].contains(&NodeId(p as u32)) {
+                    parents[c.0 as usize].push(NodeId(p as u32));
+                }
+            }
+        }
+        // Walk upwards, accumulating node_from_ancestor products; each path ends at a
+        // node with no parents. A child listed twice under one parent is drawn twice by
+        // `flatten`, so count it twice here too.
+        let mut out = Vec::new();
+        let mut stack = vec![(id, self.node(id).local_matrix(order))];
+        while let Some((n, m)) = stack.pop() {
+            if parents[n.0 as usize].is_empty() {
+                out.push(m);
+                if out.len() > limit {
+                    return Err(EngineError::InvalidScene(format!(
+                        "node `{}` appears more than {limit} times in the scene",
+                        self.node(id).name
+                    )));
+                }
+                continue;
+            }
+            for &p in &parents[n.0 as usize] {
+                let times = self.node(p).children.iter().filter(|&&c| c == n).count();
+                for _ in 0..times {
+                    stack.push((p, self.node(p).local_matrix(order) * m));
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// Whether `to` is reachable from `from` following child links.
     fn reaches(&self, from: NodeId, to: NodeId) -> bool {
         let mut seen = vec![false; self.nodes.len()];
@@ -255,6 +297,32 @@ mod tests {
         assert_eq!(g.node(n).local_matrix(TransformOrder::PreMultiply).transform_point3(p), DVec3::new(3.0, 0.0, 0.0));
         // Post-multiply: translate first, then scale.
         assert_eq!(g.node(n).local_matrix(TransformOrder::PostMultiply).transform_point3(p), DVec3::new(4.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn world_matrices_follow_every_path() {
+        let mut g = SceneGraph::new();
+        let root = g.add("root", NodeKind::Transform);
+        let a = g.add("a", NodeKind::Transform);
+        let b = g.add("b", NodeKind::Transform);
+        let leaf = g.add("leaf", NodeKind::Transform);
+        g.push_op(a, TransformOp::Translate(DVec3::X)).unwrap();
+        g.push_op(b, TransformOp::Translate(DVec3::Y)).unwrap();
+        g.add_child(root, a).unwrap();
+        g.add_child(root, b).unwrap();
+        g.add_child(a, leaf).unwrap();
+        assert_eq!(g.world_matrices(leaf, TransformOrder::PreMultiply, 10).unwrap().len(), 1);
+        g.add_child(b, leaf).unwrap();
+        let mut ends: Vec<DVec3> = g
+            .world_matrices(leaf, TransformOrder::PreMultiply, 10)
+            .unwrap()
+            .iter()
+            .map(|m| m.transform_point3(DVec3::ZERO))
+            .collect();
+        ends.sort_by(|p, q| p.x.total_cmp(&q.x));
+        assert_eq!(ends, vec![DVec3::Y, DVec3::X]);
+        assert!(g.world_matrices(leaf, TransformOrder::PreMultiply, 1).is_err());
+        assert_eq!(g.parents_of(leaf), vec![a, b]);
     }
 
     #[test]
