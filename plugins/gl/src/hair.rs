@@ -1,0 +1,663 @@
+//! The seed's pixel-blending hair pass.
+//!
+//! The original (`Gr_GLPrepareHair`, `DrawHairSegs`) cut each lit strand into segments,
+//! sorted them by depth with `qsort`, put the depth buffer in read-only mode, turned on
+//! blending and drew the segments back to front, so that a hair thinner than a pixel
+//! covers it by about its alpha; `NO_PIXEL_BLEND` drew them as plain opaque lines instead.
+//! This pass does the same on a headless context, over an optional background image
+//! (colour and depth, e.g. the ray-traced head) so that hair behind opaque geometry is
+//! hidden and hair in front of it is blended.
+
+use std::time::Instant;
+
+use grsh_engine::glam::{Mat4, Vec3};
+use grsh_engine::{Camera, Image, Result};
+use rayon::prelude::*;
+
+use crate::context::{backend_error, Buffers, Framebuffer, GlContext, Program, Texture};
+use crate::projection::{Projection, DEFAULT_NEAR};
+
+/// Strands as polylines in world space, with an already-lit RGBA colour per point; the
+/// layout of [`grsh_engine::CurveSet`] (flat arrays, one start index per strand).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct HairStrands {
+    /// Points of all strands, concatenated, in world space.
+    pub points: Vec<Vec3>,
+    /// Colour and alpha at each point (`colours.len() == points.len()`), linear.
+    pub colours: Vec<[f32; 4]>,
+    /// Index into `points` where each strand starts; strand `i` ends where `i + 1` starts.
+    pub strand_starts: Vec<u32>,
+}
+
+impl HairStrands {
+    pub fn new() -> HairStrands {
+        HairStrands::default()
+    }
+
+    /// Appends one strand; `colours` has one entry per point.
+    pub fn push_strand(&mut self, points: &[Vec3], colours: &[[f32; 4]]) {
+        assert_eq!(points.len(), colours.len(), "one colour per point");
+        self.strand_starts.push(self.points.len() as u32);
+        self.points.extend_from_slice(points);
+        self.colours.extend_from_slice(colours);
+    }
+
+    /// Appends one strand of a single colour.
+    pub fn push_strand_uniform(&mut self, points: &[Vec3], colour: [f32; 4]) {
+        self.strand_starts.push(self.points.len() as u32);
+        self.points.extend_from_slice(points);
+        self.colours.extend(std::iter::repeat_n(colour, points.len()));
+    }
+
+    pub fn strand_count(&self) -> usize {
+        self.strand_starts.len()
+    }
+
+    /// The range of `points` strand `i` covers.
+    pub fn strand_range(&self, i: usize) -> std::ops::Range<usize> {
+        let start = self.strand_starts[i] as usize;
+        let end = self.strand_starts.get(i + 1).map_or(self.points.len(), |&e| e as usize);
+        start..end
+    }
+
+    pub fn segment_count(&self) -> usize {
+        (0..self.strand_count()).map(|i| self.strand_range(i).len().saturating_sub(1)).sum()
+    }
+
+    /// Checks the arrays agree and every point is finite.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| backend_error(format!("hair strands: {m}"));
+        if self.colours.len() != self.points.len() {
+            return Err(bad(format!(
+                "{} colours for {} points (one per point)",
+                self.colours.len(),
+                self.points.len()
+            )));
+        }
+        if self.points.len() >= u32::MAX as usize {
+            return Err(bad(format!("{} points is more than 2^32 - 1", self.points.len())));
+        }
+        if let Some(&first) = self.strand_starts.first() {
+            if first != 0 {
+                return Err(bad(format!("the first strand starts at point {first}, not 0")));
+            }
+        }
+        if let Some(i) = self.strand_starts.windows(2).position(|w| w[1] < w[0]) {
+            return Err(bad(format!("strand {} starts before strand {i}", i + 1)));
+        }
+        if let Some(&last) = self.strand_starts.last() {
+            if last as usize > self.points.len() {
+                return Err(bad(format!(
+                    "the last strand starts at point {last}, past the {} points",
+                    self.points.len()
+                )));
+            }
+        }
+        if let Some(i) = self.points.par_iter().position_first(|p| !p.is_finite()) {
+            return Err(bad(format!("point {i} is not finite: {:?}", self.points[i])));
+        }
+        Ok(())
+    }
+
+    /// Whether point `p` starts a segment (is followed by another point of its strand),
+    /// as a per-point table.
+    fn segment_starts(&self) -> Vec<bool> {
+        let mut starts = vec![false; self.points.len()];
+        for i in 0..self.strand_count() {
+            let r = self.strand_range(i);
+            if r.len() >= 2 {
+                starts[r.start..r.end - 1].fill(true);
+            }
+        }
+        starts
+    }
+}
+
+/// How the sorted hair reaches the GL.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LineMode {
+    /// Every segment on its own (`GL_LINES`), sorted back to front segment by segment:
+    /// the seed's order and the correct one for blending, since strands interleave in depth.
+    #[default]
+    Segments,
+    /// One line strip per strand (`glMultiDrawArrays(GL_LINE_STRIP)`), strands sorted back
+    /// to front by their mean view depth: fewer vertices for the GL to process, but a
+    /// strand that crosses another in depth blends in the wrong order. About 1.4× less
+    /// llvmpipe time than [`LineMode::Segments`] (measurements in the crate docs).
+    StrandStrips,
+}
+
+/// What the hair pass measured, in seconds (wall time).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HairTimings {
+    /// Computing segment depths and sorting them back to front (CPU).
+    pub sort_seconds: f64,
+    /// Building the index list and handing vertices, indices and the background to the GL.
+    pub upload_seconds: f64,
+    /// Drawing the background and the lines, until the GL finished (`glFinish`).
+    pub draw_seconds: f64,
+    /// `glReadPixels` of colour and depth and their conversion to an engine image.
+    pub readback_seconds: f64,
+    /// Segments drawn.
+    pub segments: u64,
+}
+
+impl HairTimings {
+    pub fn total_seconds(&self) -> f64 {
+        self.sort_seconds + self.upload_seconds + self.draw_seconds + self.readback_seconds
+    }
+
+    /// Segments drawn per second of drawing.
+    pub fn segments_per_second(&self) -> f64 {
+        if self.draw_seconds > 0.0 {
+            self.segments as f64 / self.draw_seconds
+        } else {
+            0.0
+        }
+    }
+}
+
+/// What the hair pass draws.
+#[derive(Clone, Copy, Debug)]
+pub struct HairInput<'a> {
+    pub camera: Camera,
+    pub width: u32,
+    pub height: u32,
+    pub strands: &'a HairStrands,
+    /// Colour and depth (engine convention) to composite over; its size must be
+    /// `width` × `height`. Without one the hair is drawn over black at infinite depth.
+    pub background: Option<&'a Image>,
+}
+
+/// A finished hair frame.
+#[derive(Clone, Debug)]
+pub struct HairOutput {
+    /// Colour as read back (`byte / 255`, linear) and depth (engine convention): the
+    /// background's depth where the hair blends, the hair's where it is opaque.
+    pub image: Image,
+    pub timings: HairTimings,
+}
+
+const LINE_VS: &str = r#"#version 450 core
+layout(location = 0) in vec3 position;
+layout(location = 1) in vec4 colour;
+uniform mat4 clip_from_world;
+uniform float opaque;
+out vec4 v_colour;
+void main() {
+    gl_Position = clip_from_world * vec4(position, 1.0);
+    v_colour = vec4(colour.rgb, mix(colour.a, 1.0, opaque));
+}
+"#;
+
+const LINE_FS: &str = r#"#version 450 core
+in vec4 v_colour;
+out vec4 frag;
+void main() {
+    frag = v_colour;
+}
+"#;
+
+/// A triangle that covers the viewport, from `gl_VertexID` alone.
+pub(crate) const FULLSCREEN_VS: &str = r#"#version 450 core
+out vec2 ndc;
+void main() {
+    vec2 p = vec2(gl_VertexID == 1 ? 3.0 : -1.0, gl_VertexID == 2 ? 3.0 : -1.0);
+    ndc = p;
+    gl_Position = vec4(p, 0.0, 1.0);
+}
+"#;
+
+/// Copies the background texel of each pixel and its window depth (computed on the CPU
+/// from the engine depth with the same projection, see `projection.rs`) into the
+/// framebuffer. Textures hold row 0 at the top, so rows are flipped here.
+const BACKGROUND_FS: &str = r#"#version 450 core
+layout(binding = 0) uniform sampler2D colour_tex;
+layout(binding = 1) uniform sampler2D depth_tex;
+out vec4 frag;
+void main() {
+    ivec2 size = textureSize(colour_tex, 0);
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    p.y = size.y - 1 - p.y;
+    frag = vec4(texelFetch(colour_tex, p, 0).rgb, 1.0);
+    gl_FragDepth = texelFetch(depth_tex, p, 0).r;
+}
+"#;
+
+/// Sets the state every pass here assumes: reversed `[0, 1]` depth, no culling.
+pub(crate) fn common_state() {
+    // SAFETY: the caller made a context current.
+    unsafe {
+        gl::ClipControl(gl::LOWER_LEFT, gl::ZERO_TO_ONE);
+        gl::Disable(gl::CULL_FACE);
+        gl::Disable(gl::SCISSOR_TEST);
+        gl::Disable(gl::STENCIL_TEST);
+        gl::Disable(gl::MULTISAMPLE);
+        gl::Disable(gl::LINE_SMOOTH);
+        gl::LineWidth(1.0);
+        gl::DepthRange(0.0, 1.0);
+    }
+}
+
+/// Draws polylines with per-point colour: the hair pass's lines and the preview's curves.
+pub(crate) struct LineDrawer<'c> {
+    ctx: &'c GlContext,
+    program: Program<'c>,
+    buffers: Buffers<'c>,
+    clip_from_world: i32,
+    opaque: i32,
+}
+
+/// How a [`LineDrawer`] blends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Blend {
+    /// `SRC_ALPHA, ONE_MINUS_SRC_ALPHA`, depth test on, depth writes off.
+    Alpha,
+    /// Alpha forced to 1, no blending, depth writes on.
+    Opaque,
+}
+
+impl<'c> LineDrawer<'c> {
+    pub fn new(ctx: &'c GlContext) -> Result<LineDrawer<'c>> {
+        let program = Program::new(ctx, "hair line", LINE_VS, LINE_FS)?;
+        let buffers = Buffers::new(ctx, 3)?;
+        let clip_from_world = program.uniform("clip_from_world");
+        let opaque = program.uniform("opaque");
+        // SAFETY: the context is current (Program::new made it so); the buffers are ours.
+        unsafe {
+            gl::BindVertexArray(buffers.vao);
+            gl::BindBuffer(gl::ARRAY_BUFFER, buffers.buffers[0]);
+            gl::VertexAttribPointer(0, 3, gl::FLOAT, gl::FALSE, 12, std::ptr::null());
+            gl::EnableVertexAttribArray(0);
+            gl::BindBuffer(gl::ARRAY_BUFFER, buffers.buffers[1]);
+            gl::VertexAttribPointer(1, 4, gl::FLOAT, gl::FALSE, 16, std::ptr::null());
+            gl::EnableVertexAttribArray(1);
+            gl::BindBuffer(gl::ELEMENT_ARRAY_BUFFER, buffers.buffers[2]);
+            gl::BindVertexArray(0);
+        }
+        ctx.check_error("setting up the line buffers")?;
+        Ok(LineDrawer { ctx, program, buffers, clip_from_world, opaque })
+    }
+
+    /// Hands the points and colours to the GL.
+    pub fn upload_vertices(&self, points: &[Vec3], colours: &[[f32; 4]]) -> Result<()> {
+        self.ctx.make_current()?;
+        // SAFETY: the context is current; the slices outlive the calls, which copy them;
+        // glam's Vec3 is three packed f32s.
+        unsafe {
+            gl::BindBuffer(gl::ARRAY_BUFFER, self.buffers.buffers[0]);
+            gl::BufferData(gl::ARRAY_BUFFER, size_of_val(points) as isize, points.as_ptr().cast(), gl::STREAM_DRAW);
+            gl::BindBuffer(gl::ARRAY_BUFFER, self.buffers.buffers[1]);
+            gl::BufferData(gl::ARRAY_BUFFER, size_of_val(colours) as isize, colours.as_ptr().cast(), gl::STREAM_DRAW);
+            gl::BindBuffer(gl::ARRAY_BUFFER, 0);
+        }
+        self.ctx.check_error("uploading hair vertices")
+    }
+
+    /// Hands the segment index pairs to the GL.
+    pub fn upload_indices(&self, indices: &[u32]) -> Result<()> {
+        self.ctx.make_current()?;
+        // SAFETY: the context is current; the VAO records the element buffer binding.
+        unsafe {
+            gl::BindVertexArray(self.buffers.vao);
+            gl::BufferData(
+                gl::ELEMENT_ARRAY_BUFFER,
+                size_of_val(indices) as isize,
+                indices.as_ptr().cast(),
+                gl::STREAM_DRAW,
+            );
+            gl::BindVertexArray(0);
+        }
+        self.ctx.check_error("uploading hair segment indices")
+    }
+
+    fn begin(&self, clip_from_world: &Mat4, blend: Blend) {
+        // SAFETY: the caller made the context current; the program and VAO are alive.
+        unsafe {
+            common_state();
+            gl::UseProgram(self.program.id);
+            gl::UniformMatrix4fv(self.clip_from_world, 1, gl::FALSE, clip_from_world.to_cols_array().as_ptr());
+            gl::Enable(gl::DEPTH_TEST);
+            gl::DepthFunc(gl::GREATER);
+            match blend {
+                Blend::Alpha => {
+                    gl::Uniform1f(self.opaque, 0.0);
+                    gl::DepthMask(gl::FALSE);
+                    gl::Enable(gl::BLEND);
+                    gl::BlendEquation(gl::FUNC_ADD);
+                    gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
+                }
+                Blend::Opaque => {
+                    gl::Uniform1f(self.opaque, 1.0);
+                    gl::DepthMask(gl::TRUE);
+                    gl::Disable(gl::BLEND);
+                }
+            }
+            gl::BindVertexArray(self.buffers.vao);
+        }
+    }
+
+    fn end(&self) {
+        // SAFETY: the caller made the context current.
+        unsafe {
+            gl::BindVertexArray(0);
+            gl::UseProgram(0);
+            gl::Disable(gl::BLEND);
+            gl::DepthMask(gl::TRUE);
+        }
+    }
+
+    /// Draws `count` indices (pairs) from the uploaded index buffer as `GL_LINES`.
+    pub fn draw_segments(&self, clip_from_world: &Mat4, blend: Blend, count: usize) -> Result<()> {
+        self.ctx.make_current()?;
+        self.begin(clip_from_world, blend);
+        // SAFETY: the index buffer holds `count` u32 indices into the uploaded vertices.
+        unsafe { gl::DrawElements(gl::LINES, count as i32, gl::UNSIGNED_INT, std::ptr::null()) };
+        self.end();
+        self.ctx.check_error("drawing hair segments")
+    }
+
+    /// Draws one line strip per `(first, count)` of the uploaded vertices, in order.
+    pub fn draw_strips(&self, clip_from_world: &Mat4, blend: Blend, firsts: &[i32], counts: &[i32]) -> Result<()> {
+        self.ctx.make_current()?;
+        self.begin(clip_from_world, blend);
+        // SAFETY: every strip lies inside the uploaded vertices; the slices are equally long.
+        unsafe { gl::MultiDrawArrays(gl::LINE_STRIP, firsts.as_ptr(), counts.as_ptr(), firsts.len() as i32) };
+        self.end();
+        self.ctx.check_error("drawing hair strips")
+    }
+}
+
+/// Loads a background image (colour and depth) into the bound framebuffer.
+struct BackgroundLoader<'c> {
+    ctx: &'c GlContext,
+    program: Program<'c>,
+    vao: Buffers<'c>,
+    colour: Texture<'c>,
+    depth: Texture<'c>,
+    window_depth: Vec<f32>,
+}
+
+impl<'c> BackgroundLoader<'c> {
+    fn new(ctx: &'c GlContext) -> Result<BackgroundLoader<'c>> {
+        Ok(BackgroundLoader {
+            ctx,
+            program: Program::new(ctx, "background", FULLSCREEN_VS, BACKGROUND_FS)?,
+            vao: Buffers::new(ctx, 0)?,
+            colour: Texture::new(ctx)?,
+            depth: Texture::new(ctx)?,
+            window_depth: Vec::new(),
+        })
+    }
+
+    /// Uploads the image's colour and its depth converted to window depth.
+    fn upload(&mut self, image: &Image, projection: &Projection) -> Result<()> {
+        self.window_depth.resize(image.depth.len(), 0.0);
+        projection.window_depths(&image.depth, &mut self.window_depth);
+        self.ctx.make_current()?;
+        let (w, h) = (image.width as i32, image.height as i32);
+        // SAFETY: the context is current; `colour` holds w·h packed RGB f32 texels and
+        // `window_depth` w·h f32s; the calls copy them.
+        unsafe {
+            gl::PixelStorei(gl::UNPACK_ALIGNMENT, 4);
+            gl::PixelStorei(gl::UNPACK_ROW_LENGTH, 0);
+            for (tex, internal, format, data) in [
+                (self.colour.id, gl::RGB32F, gl::RGB, image.colour.as_ptr().cast::<std::ffi::c_void>()),
+                (self.depth.id, gl::R32F, gl::RED, self.window_depth.as_ptr().cast()),
+            ] {
+                gl::BindTexture(gl::TEXTURE_2D, tex);
+                gl::TexParameteri(gl::TEXTURE_2D, gl::TEXTURE_MIN_FILTER, gl::NEAREST as i32);
+                gl::TexParameteri(gl::TEXTURE_2D, gl::TEXTURE_MAG_FILTER, gl::NEAREST as i32);
+                gl::TexParameteri(gl::TEXTURE_2D, gl::TEXTURE_MAX_LEVEL, 0);
+                gl::TexImage2D(gl::TEXTURE_2D, 0, internal as i32, w, h, 0, format, gl::FLOAT, data);
+            }
+            gl::BindTexture(gl::TEXTURE_2D, 0);
+        }
+        self.ctx.check_error("uploading the background image")
+    }
+
+    /// Draws the uploaded background over the whole bound framebuffer, colour and depth.
+    fn draw(&self) -> Result<()> {
+        self.ctx.make_current()?;
+        // SAFETY: the context is current; program, VAO and textures are alive.
+        unsafe {
+            common_state();
+            gl::UseProgram(self.program.id);
+            gl::ActiveTexture(gl::TEXTURE0);
+            gl::BindTexture(gl::TEXTURE_2D, self.colour.id);
+            gl::ActiveTexture(gl::TEXTURE1);
+            gl::BindTexture(gl::TEXTURE_2D, self.depth.id);
+            // Depth writes happen only with the depth test on; ALWAYS lets every texel in.
+            gl::Enable(gl::DEPTH_TEST);
+            gl::DepthFunc(gl::ALWAYS);
+            gl::DepthMask(gl::TRUE);
+            gl::Disable(gl::BLEND);
+            gl::BindVertexArray(self.vao.vao);
+            gl::DrawArrays(gl::TRIANGLES, 0, 3);
+            gl::BindVertexArray(0);
+            gl::BindTexture(gl::TEXTURE_2D, 0);
+            gl::ActiveTexture(gl::TEXTURE0);
+            gl::BindTexture(gl::TEXTURE_2D, 0);
+            gl::UseProgram(0);
+        }
+        self.ctx.check_error("drawing the background image")
+    }
+}
+
+/// The order-preserving map from `f32` to `u32` (total order, negatives first).
+#[inline]
+fn ordered_bits(v: f32) -> u32 {
+    let b = v.to_bits();
+    if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+/// Stable LSD radix sort of `items` by `key`, 8 bits at a time; `scratch` is reused.
+fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Vec<T>, key: impl Fn(&T) -> u32 + Sync) {
+    let n = items.len();
+    if n < 2 {
+        return;
+    }
+    // All four histograms in one pass.
+    let mut hist = [[0usize; 256]; 4];
+    for it in items.iter() {
+        let k = key(it);
+        for (b, h) in hist.iter_mut().enumerate() {
+            h[((k >> (8 * b)) & 0xff) as usize] += 1;
+        }
+    }
+    scratch.clear();
+    scratch.resize(n, items[0]);
+    for (b, h) in hist.iter().enumerate() {
+        // A digit that is the same for every item moves nothing.
+        if h.contains(&n) {
+            continue;
+        }
+        let mut offsets = [0usize; 256];
+        let mut sum = 0;
+        for (o, &c) in offsets.iter_mut().zip(h.iter()) {
+            *o = sum;
+            sum += c;
+        }
+        for it in items.iter() {
+            let d = ((key(it) >> (8 * b)) & 0xff) as usize;
+            scratch[offsets[d]] = *it;
+            offsets[d] += 1;
+        }
+        std::mem::swap(items, scratch);
+    }
+}
+
+/// The first point of every segment, in drawing order: back to front by the view depth of
+/// the segment's midpoint (`(mid − eye)·forward`), ties in point order. The order depends
+/// only on the input, never on thread timing.
+///
+/// Keys are computed in parallel; the sort itself is a stable radix sort on the 32-bit
+/// depth key (one pass per byte that varies): on 800k segments 20–40 ms on one thread,
+/// level with or faster than rayon's `par_sort_unstable` on both cores (the benchmark
+/// example compares them), and stable, so ties keep point order with no index in the key.
+pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Vec<u32> {
+    let eye = camera.eye.as_vec3();
+    let forward = camera.frame().forward.as_vec3();
+    let starts = strands.segment_starts();
+    let points = &strands.points;
+    // (descending-depth key, first point): farther segments get smaller keys.
+    let mut keyed: Vec<(u32, u32)> = (0..points.len())
+        .into_par_iter()
+        .filter(|&i| starts[i])
+        .map(|i| {
+            let mid = (points[i] + points[i + 1]) * 0.5;
+            (!ordered_bits((mid - eye).dot(forward)), i as u32)
+        })
+        .collect();
+    let mut scratch = Vec::new();
+    radix_sort_by_key(&mut keyed, &mut scratch, |k| k.0);
+    keyed.into_par_iter().map(|(_, i)| i).collect()
+}
+
+/// Strands in drawing order for [`LineMode::StrandStrips`]: back to front by the mean view
+/// depth of their points, ties in strand order; strands with fewer than two points left out.
+pub fn sort_strands_back_to_front(strands: &HairStrands, camera: &Camera) -> Vec<u32> {
+    let eye = camera.eye.as_vec3();
+    let forward = camera.frame().forward.as_vec3();
+    let mut keyed: Vec<(u32, u32)> = (0..strands.strand_count())
+        .into_par_iter()
+        .filter_map(|s| {
+            let r = strands.strand_range(s);
+            if r.len() < 2 {
+                return None;
+            }
+            let n = r.len() as f32;
+            let mean = strands.points[r].iter().map(|&p| (p - eye).dot(forward)).sum::<f32>() / n;
+            Some((!ordered_bits(mean), s as u32))
+        })
+        .collect();
+    let mut scratch = Vec::new();
+    radix_sort_by_key(&mut keyed, &mut scratch, |k| k.0);
+    keyed.into_iter().map(|(_, s)| s).collect()
+}
+
+/// The seed's hair pass on a [`GlContext`]: shaders are compiled once and the framebuffer
+/// kept while the size stays the same, so rendering frame after frame pays only for the
+/// frame.
+pub struct HairPass<'c> {
+    ctx: &'c GlContext,
+    lines: LineDrawer<'c>,
+    background: BackgroundLoader<'c>,
+    framebuffer: Option<Framebuffer<'c>>,
+    /// Blend the lines (`true`, the seed's default), or draw them opaque with depth writes
+    /// (`false`, the seed's `NO_PIXEL_BLEND`).
+    pub blend: bool,
+    /// Separate sorted segments or one strip per strand; see [`LineMode`].
+    pub mode: LineMode,
+    /// Near plane distance; hair closer to the eye is clipped.
+    pub near: f32,
+}
+
+impl std::fmt::Debug for HairPass<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HairPass")
+            .field("blend", &self.blend)
+            .field("mode", &self.mode)
+            .field("near", &self.near)
+            .finish()
+    }
+}
+
+impl<'c> HairPass<'c> {
+    /// Compiles the pass's shaders on `ctx`. Blending on, [`LineMode::Segments`].
+    pub fn new(ctx: &'c GlContext) -> Result<HairPass<'c>> {
+        Ok(HairPass {
+            ctx,
+            lines: LineDrawer::new(ctx)?,
+            background: BackgroundLoader::new(ctx)?,
+            framebuffer: None,
+            blend: true,
+            mode: LineMode::Segments,
+            near: DEFAULT_NEAR,
+        })
+    }
+
+    /// Draws one hair frame.
+    pub fn render(&mut self, input: &HairInput<'_>) -> Result<HairOutput> {
+        let (w, h) = (input.width, input.height);
+        input.camera.validate().map_err(|e| backend_error(format!("hair pass camera: {e}")))?;
+        input.strands.validate()?;
+        if let Some(bg) = input.background {
+            if (bg.width, bg.height) != (w, h) {
+                return Err(backend_error(format!(
+                    "the background image is {} x {} but the hair frame is {w} x {h}",
+                    bg.width, bg.height
+                )));
+            }
+        }
+        if !(self.near > 0.0 && self.near.is_finite()) {
+            return Err(backend_error(format!("the near plane must be a positive distance, got {}", self.near)));
+        }
+        if !matches!(&self.framebuffer, Some(f) if f.width() == w && f.height() == h) {
+            self.framebuffer = None;
+            self.framebuffer = Some(Framebuffer::new(self.ctx, w, h)?);
+        }
+        let projection = Projection::new(&input.camera, w, h, self.near);
+        let clip_from_world = projection.clip_from_world();
+        let strands = input.strands;
+        let mut timings = HairTimings::default();
+
+        // Sort.
+        let t = Instant::now();
+        let (order, strand_order) = match self.mode {
+            LineMode::Segments => (sort_segments_back_to_front(strands, &input.camera), Vec::new()),
+            LineMode::StrandStrips => (Vec::new(), sort_strands_back_to_front(strands, &input.camera)),
+        };
+        timings.sort_seconds = t.elapsed().as_secs_f64();
+
+        // Upload.
+        let t = Instant::now();
+        self.lines.upload_vertices(&strands.points, &strands.colours)?;
+        let (mut firsts, mut counts) = (Vec::new(), Vec::new());
+        match self.mode {
+            LineMode::Segments => {
+                let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
+                self.lines.upload_indices(&indices)?;
+                timings.segments = order.len() as u64;
+            }
+            LineMode::StrandStrips => {
+                for &s in &strand_order {
+                    let r = strands.strand_range(s as usize);
+                    firsts.push(r.start as i32);
+                    counts.push(r.len() as i32);
+                    timings.segments += r.len() as u64 - 1;
+                }
+            }
+        }
+        if let Some(bg) = input.background {
+            self.background.upload(bg, &projection)?;
+        }
+        self.ctx.finish()?;
+        timings.upload_seconds = t.elapsed().as_secs_f64();
+
+        // Draw.
+        let t = Instant::now();
+        let fb = self.framebuffer.as_ref().expect("made above");
+        fb.clear([0.0, 0.0, 0.0, 1.0])?;
+        if input.background.is_some() {
+            self.background.draw()?;
+        }
+        let blend = if self.blend { Blend::Alpha } else { Blend::Opaque };
+        match self.mode {
+            LineMode::Segments => self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?,
+            LineMode::StrandStrips => self.lines.draw_strips(&clip_from_world, blend, &firsts, &counts)?,
+        }
+        self.ctx.finish()?;
+        timings.draw_seconds = t.elapsed().as_secs_f64();
+
+        // Read back.
+        let t = Instant::now();
+        let image = fb.read_image(&input.camera, self.near)?;
+        timings.readback_seconds = t.elapsed().as_secs_f64();
+        Ok(HairOutput { image, timings })
+    }
+}

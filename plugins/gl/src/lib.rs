@@ -1,0 +1,72 @@
+//! `grsh-gl`: headless OpenGL through EGL, the only GL or EGL code in the tree.
+//!
+//! It owns:
+//! - [`GlContext`]: a GL 4.5 core context on an EGL *device* (no window, no display
+//!   server): GPUs first, Mesa's llvmpipe otherwise. Where EGL is missing or no device
+//!   works, [`GlContext::headless`] returns [`EngineError::Backend`](grsh_engine::EngineError::Backend) (`backend: "opengl"`)
+//!   saying what to install. A context lives on the thread that made it (not `Send`).
+//! - [`Framebuffer`]: an offscreen RGBA8 + 32-bit float depth target with readback into
+//!   an engine [`Image`](grsh_engine::Image) (row 0 the top; depth converted back to the distance along the
+//!   primary ray's unit direction, `INFINITY` where nothing was drawn).
+//! - [`HairPass`]: the seed's pixel-blending hair pass: lit strands cut into segments,
+//!   sorted back to front on the CPU and drawn as `GL_LINES` with depth test on, depth
+//!   writes off and `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` blending, over an optional
+//!   background image whose colour *and depth* are loaded first, so hair behind opaque
+//!   geometry is hidden. `blend = false` is the seed's `NO_PIXEL_BLEND`: opaque lines.
+//! - [`PreviewRenderer`] (renderer `"gl-preview"`) and [`GlPlugin`] (plugin `"gl"`), which
+//!   registers it.
+//!
+//! Architecture invariant: it depends on `grsh-engine` alone among workspace crates (plus
+//! `glutin` with only its EGL feature, `gl` and `rayon`). It must not import the ray
+//! tracer, the hair plugin, Embree, Lua or any windowing crate; what it needs of them it
+//! gets through engine types (the ray tracer's sky formula is copied, see
+//! [`preview::background`]).
+//!
+//! # Parameters
+//! - [`HairPass::blend`] (default `true`), [`HairPass::mode`] ([`LineMode::Segments`],
+//!   the default, or [`LineMode::StrandStrips`]) and [`HairPass::near`] (the near plane,
+//!   default [`projection::DEFAULT_NEAR`]).
+//! - The preview renderer has none: it takes the job's camera, size, ambient light and
+//!   lights; one sample per pixel, no shadows.
+//!
+//! # Depth
+//! Every pass uses [`projection::Projection`]: the engine camera's x/y projection with a
+//! reversed, infinite-far depth in `[0, 1]` (`glClipControl`) and `GL_GREATER`, so a
+//! float depth buffer keeps relative precision at every distance and the cleared depth
+//! `0` is the engine's `INFINITY`.
+//!
+//! # Measured (llvmpipe, 2 cores shared with other builds; `examples/hair_pass_speed.rs`)
+//! The project's hair frame, 50,000 strands × 16 segments (800k segments) at 512²:
+//! sort 20–40 ms, upload 7–10 ms, draw 340–720 ms (best 330 ms), readback 2–3 ms, whole
+//! frame 0.38–0.98 s (target ≤ 1.5 s), 1.1–2.3 Msegments/s; llvmpipe spends ~0.75 s of CPU
+//! a frame. One strip per strand ([`LineMode::StrandStrips`]) draws in 240–550 ms with
+//! ~0.5 s of CPU: about 1.4× cheaper, but it orders whole strands, and strands cross in
+//! depth, so [`LineMode::Segments`] (indexed `GL_LINES` in per-segment order, the seed's
+//! order) is the default. Gathering the sorted segments into a non-indexed vertex list
+//! was slower (45 ms more upload, no faster drawing), and RGBA8 vertex colours saved
+//! nothing. A context takes 30–50 ms to create for the first time in a process (loading
+//! the driver) and 2–9 ms after that; the preview makes one per render.
+
+mod context;
+pub mod hair;
+pub mod preview;
+pub mod projection;
+
+pub use context::{Framebuffer, GlContext, BACKEND, INSTALL_HINT};
+pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings, LineMode};
+pub use preview::PreviewRenderer;
+
+use grsh_engine::{Plugin, Registry, Result};
+
+/// Registers [`PreviewRenderer`] (`"gl-preview"`).
+#[derive(Debug, Default)]
+pub struct GlPlugin;
+
+impl Plugin for GlPlugin {
+    fn name(&self) -> &'static str {
+        "gl"
+    }
+    fn build(&self, registry: &mut Registry) -> Result<()> {
+        registry.register_renderer(PreviewRenderer)
+    }
+}

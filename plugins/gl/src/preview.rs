@@ -1,0 +1,444 @@
+//! The rasterised preview: a [`Renderer`] that draws a flat scene with OpenGL in a few
+//! milliseconds instead of ray tracing it, as the seed's interactive `face.gr` did.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use grsh_engine::glam::{DMat3, DMat4, Mat3, Vec3};
+use grsh_engine::{
+    CurveSet, EngineError, Geometry, Image, RenderContext, RenderJob, RenderOutput, RenderStats, Renderer, Result,
+    TriangleMesh,
+};
+
+use crate::context::{Buffers, Framebuffer, GlContext, Program};
+use crate::hair::{common_state, Blend, LineDrawer, FULLSCREEN_VS};
+use crate::projection::{Projection, DEFAULT_NEAR};
+
+/// Longitude and latitude steps of the UV sphere spheres are tessellated into.
+pub const SPHERE_SLICES: u32 = 32;
+pub const SPHERE_STACKS: u32 = 16;
+
+/// The ray tracer's background (a copy of `grsh_raytracer::background`, which this crate
+/// may not import): a vertical sky gradient over the world-space elevation of the ray.
+/// `dir.y ≥ 0`: horizon (0.78, 0.84, 0.92) to zenith (0.16, 0.27, 0.52) by `sqrt(y)`;
+/// below: horizon to ground (0.32, 0.30, 0.30) by `sqrt(−y)`. The preview's sky shader
+/// evaluates the same formula per pixel.
+pub fn background(direction: Vec3) -> Vec3 {
+    let horizon = Vec3::new(0.78, 0.84, 0.92);
+    let zenith = Vec3::new(0.16, 0.27, 0.52);
+    let ground = Vec3::new(0.32, 0.30, 0.30);
+    let y = direction.normalize_or_zero().y;
+    if y >= 0.0 {
+        horizon.lerp(zenith, y.sqrt())
+    } else {
+        horizon.lerp(ground, (-y).sqrt().min(1.0))
+    }
+}
+
+const SKY_FS: &str = r#"#version 450 core
+in vec2 ndc;
+uniform mat4 direction_from_clip;
+out vec4 frag;
+void main() {
+    vec4 q = direction_from_clip * vec4(ndc, 1.0, 1.0);
+    vec3 d = q.xyz / q.w;
+    float len = length(d);
+    float y = len > 0.0 ? d.y / len : 0.0;
+    vec3 horizon = vec3(0.78, 0.84, 0.92);
+    vec3 zenith = vec3(0.16, 0.27, 0.52);
+    vec3 ground = vec3(0.32, 0.30, 0.30);
+    vec3 c = y >= 0.0 ? mix(horizon, zenith, sqrt(y)) : mix(horizon, ground, min(sqrt(-y), 1.0));
+    frag = vec4(c, 1.0);
+}
+"#;
+
+const MESH_VS: &str = r#"#version 450 core
+layout(location = 0) in vec3 position;
+layout(location = 1) in vec3 normal;
+uniform mat4 clip_from_object;
+uniform mat4 world_from_object;
+uniform mat3 normal_to_world;
+out vec3 world_position;
+out vec3 world_normal;
+void main() {
+    gl_Position = clip_from_object * vec4(position, 1.0);
+    world_position = (world_from_object * vec4(position, 1.0)).xyz;
+    world_normal = normal_to_world * normal;
+}
+"#;
+
+/// `ambient·kd + Σ lights colour·att(d)·kd·|N·L|`: two-sided, no specular, no shadows.
+const MESH_FS: &str = r#"#version 450 core
+struct Light { vec4 position; vec4 colour; vec4 falloff; };
+layout(std430, binding = 0) readonly buffer Lights { Light lights[]; };
+uniform int light_count;
+uniform vec3 kd;
+uniform vec3 ambient;
+in vec3 world_position;
+in vec3 world_normal;
+out vec4 frag;
+void main() {
+    float nl = length(world_normal);
+    vec3 n = nl > 0.0 ? world_normal / nl : vec3(0.0);
+    vec3 c = ambient * kd;
+    for (int i = 0; i < light_count; ++i) {
+        vec3 to_light = lights[i].position.xyz - world_position;
+        float d = length(to_light);
+        if (d <= 0.0) continue;
+        vec3 f = lights[i].falloff.xyz;
+        float denom = f.x + f.y * d + f.z * d * d;
+        float att = denom > 1e-12 ? 1.0 / denom : 0.0;
+        c += lights[i].colour.rgb * att * kd * abs(dot(n, to_light / d));
+    }
+    frag = vec4(c, 1.0);
+}
+"#;
+
+/// Position and normal, object space.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+struct Vertex {
+    position: [f32; 3],
+    normal: [f32; 3],
+}
+
+/// Triangles ready to upload: a vertex list and indices.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct MeshData {
+    vertices: Vec<Vertex>,
+    indices: Vec<u32>,
+}
+
+impl MeshData {
+    /// A triangle soup with face normals (the ray tracer shades meshes with face normals).
+    fn faceted(mesh: &TriangleMesh) -> MeshData {
+        let mut out = MeshData::default();
+        for tri in &mesh.triangles {
+            let [a, b, c] = tri.map(|i| mesh.positions[i as usize]);
+            let n = (b - a).cross(c - a);
+            for p in [a, b, c] {
+                out.indices.push(out.vertices.len() as u32);
+                out.vertices.push(Vertex { position: p.to_array(), normal: n.to_array() });
+            }
+        }
+        out
+    }
+
+    /// A UV sphere around `centre` with smooth normals, appended.
+    fn push_sphere(&mut self, centre: Vec3, radius: f32) {
+        let base = self.vertices.len() as u32;
+        for j in 0..=SPHERE_STACKS {
+            let theta = std::f32::consts::PI * j as f32 / SPHERE_STACKS as f32;
+            for i in 0..=SPHERE_SLICES {
+                let phi = std::f32::consts::TAU * i as f32 / SPHERE_SLICES as f32;
+                let n = Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin());
+                self.vertices.push(Vertex { position: (centre + n * radius).to_array(), normal: n.to_array() });
+            }
+        }
+        let row = SPHERE_SLICES + 1;
+        for j in 0..SPHERE_STACKS {
+            for i in 0..SPHERE_SLICES {
+                let (a, b) = (base + j * row + i, base + (j + 1) * row + i);
+                if j != 0 {
+                    self.indices.extend_from_slice(&[a, b, a + 1]);
+                }
+                if j != SPHERE_STACKS - 1 {
+                    self.indices.extend_from_slice(&[a + 1, b, b + 1]);
+                }
+            }
+        }
+    }
+}
+
+/// A prototype on the GL.
+enum GpuPrototype<'c> {
+    Mesh { buffers: Buffers<'c>, count: usize },
+    Curves(CurveSet),
+    Nothing,
+}
+
+struct MeshProgram<'c> {
+    program: Program<'c>,
+    clip_from_object: i32,
+    world_from_object: i32,
+    normal_to_world: i32,
+    kd: i32,
+    ambient: i32,
+    light_count: i32,
+}
+
+fn upload_mesh<'c>(ctx: &'c GlContext, data: &MeshData) -> Result<GpuPrototype<'c>> {
+    if data.indices.is_empty() {
+        return Ok(GpuPrototype::Nothing);
+    }
+    let buffers = Buffers::new(ctx, 2)?;
+    // SAFETY: the context is current (Buffers::new made it so); the slices outlive the
+    // copying calls; Vertex is repr(C), six packed f32s.
+    unsafe {
+        gl::BindVertexArray(buffers.vao);
+        gl::BindBuffer(gl::ARRAY_BUFFER, buffers.buffers[0]);
+        gl::BufferData(
+            gl::ARRAY_BUFFER,
+            size_of_val(data.vertices.as_slice()) as isize,
+            data.vertices.as_ptr().cast(),
+            gl::STATIC_DRAW,
+        );
+        let stride = size_of::<Vertex>() as i32;
+        gl::VertexAttribPointer(0, 3, gl::FLOAT, gl::FALSE, stride, std::ptr::null());
+        gl::EnableVertexAttribArray(0);
+        gl::VertexAttribPointer(1, 3, gl::FLOAT, gl::FALSE, stride, 12 as *const _);
+        gl::EnableVertexAttribArray(1);
+        gl::BindBuffer(gl::ELEMENT_ARRAY_BUFFER, buffers.buffers[1]);
+        gl::BufferData(
+            gl::ELEMENT_ARRAY_BUFFER,
+            size_of_val(data.indices.as_slice()) as isize,
+            data.indices.as_ptr().cast(),
+            gl::STATIC_DRAW,
+        );
+        gl::BindVertexArray(0);
+        gl::BindBuffer(gl::ARRAY_BUFFER, 0);
+    }
+    ctx.check_error("uploading a preview mesh")?;
+    Ok(GpuPrototype::Mesh { buffers, count: data.indices.len() })
+}
+
+/// Object-space triangles of a geometry, or curves, or nothing to draw.
+fn describe(geometry: &Geometry) -> std::result::Result<MeshData, Option<CurveSet>> {
+    match geometry {
+        Geometry::Triangles(m) => Ok(MeshData::faceted(m)),
+        Geometry::Spheres(s) => {
+            let mut data = MeshData::default();
+            for &(c, r) in &s.spheres {
+                data.push_sphere(c, r);
+            }
+            Ok(data)
+        }
+        Geometry::Custom(c) => c.tessellate().map(|m| MeshData::faceted(&m)).ok_or(None),
+        Geometry::Curves(c) => Err(Some((**c).clone())),
+    }
+}
+
+/// The OpenGL preview renderer (`"gl-preview"`): every instance of the flat scene
+/// rasterised with its world matrix (triangles as given, spheres as 32 × 16 UV spheres,
+/// custom geometry through `tessellate()` and skipped without one, curves as opaque
+/// one-pixel lines in their strand colours), no back-face culling (negative scales flip
+/// winding, as the seed noted), lit by `ambient·kd + Σ lights colour·att(d)·kd·|N·L|`
+/// (two-sided, no specular, no shadows) over the ray tracer's sky.
+///
+/// Each call creates its own headless context on the calling thread (tens of
+/// milliseconds, see [`RenderStats::build_seconds`]), so the renderer is `Send + Sync`
+/// and holds no GL state. One sample per pixel, whatever the job's options ask.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PreviewRenderer;
+
+impl Renderer for PreviewRenderer {
+    fn name(&self) -> &str {
+        "gl-preview"
+    }
+
+    fn render(&self, job: &RenderJob<'_>, rctx: &RenderContext<'_>) -> Result<RenderOutput> {
+        job.camera.validate().map_err(EngineError::InvalidScene)?;
+        // Fails early, with the engine's message, for sizes no image can have.
+        Image::try_new(job.width, job.height)?;
+        let build_start = Instant::now();
+        let ctx = GlContext::headless()?;
+        let image = render_on(&ctx, job, rctx, build_start)?;
+        Ok(image)
+    }
+}
+
+fn render_on(
+    ctx: &GlContext,
+    job: &RenderJob<'_>,
+    rctx: &RenderContext<'_>,
+    build_start: Instant,
+) -> Result<RenderOutput> {
+    let (w, h) = (job.width, job.height);
+    let fb = Framebuffer::new(ctx, w, h)?;
+    let projection = Projection::new(&job.camera, w, h, DEFAULT_NEAR);
+    let clip_from_world = projection.clip_from_world_f64();
+
+    let sky = Program::new(ctx, "sky", FULLSCREEN_VS, SKY_FS)?;
+    let sky_vao = Buffers::new(ctx, 0)?;
+    let program = Program::new(ctx, "preview mesh", MESH_VS, MESH_FS)?;
+    let mesh = MeshProgram {
+        clip_from_object: program.uniform("clip_from_object"),
+        world_from_object: program.uniform("world_from_object"),
+        normal_to_world: program.uniform("normal_to_world"),
+        kd: program.uniform("kd"),
+        ambient: program.uniform("ambient"),
+        light_count: program.uniform("light_count"),
+        program,
+    };
+    let lines = LineDrawer::new(ctx)?;
+
+    // Lights, std430: three vec4 per light.
+    let light_data: Vec<[f32; 4]> = job
+        .lights
+        .iter()
+        .flat_map(|l| {
+            let p = l.position.as_vec3();
+            [
+                [p.x, p.y, p.z, 1.0],
+                [l.colour.x, l.colour.y, l.colour.z, 0.0],
+                [l.falloff[0], l.falloff[1], l.falloff[2], 0.0],
+            ]
+        })
+        .collect();
+    let light_buffer = Buffers::new(ctx, 1)?;
+    // SAFETY: the context is current; the data outlives the copying call.
+    unsafe {
+        gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, light_buffer.buffers[0]);
+        let bytes = size_of_val(light_data.as_slice()).max(16);
+        let zero = [[0f32; 4]];
+        let ptr = if light_data.is_empty() { zero.as_ptr() } else { light_data.as_ptr() };
+        gl::BufferData(gl::SHADER_STORAGE_BUFFER, bytes as isize, ptr.cast(), gl::STATIC_DRAW);
+        gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
+    }
+    ctx.check_error("uploading lights")?;
+
+    // Prototypes, described and uploaded once each, only if some instance uses them.
+    let scene = job.scene;
+    let mut used = vec![false; scene.prototypes.len()];
+    for inst in &scene.instances {
+        used[inst.prototype] = true;
+    }
+    let mut gpu: HashMap<usize, GpuPrototype<'_>> = HashMap::new();
+    for (i, proto) in scene.prototypes.iter().enumerate() {
+        if !used[i] {
+            continue;
+        }
+        let g = match describe(&proto.geometry()?) {
+            Ok(data) => upload_mesh(ctx, &data)?,
+            Err(Some(curves)) => GpuPrototype::Curves(curves),
+            Err(None) => GpuPrototype::Nothing,
+        };
+        gpu.insert(i, g);
+    }
+    let build_seconds = build_start.elapsed().as_secs_f64();
+
+    let trace_start = Instant::now();
+    rctx.progress.start("rasterising", scene.instances.len() as u64);
+    fb.clear([0.0, 0.0, 0.0, 1.0])?;
+    // Sky: every pixel, no depth.
+    // SAFETY: the context is current; programs and VAOs are alive.
+    unsafe {
+        common_state();
+        gl::Disable(gl::DEPTH_TEST);
+        gl::DepthMask(gl::FALSE);
+        gl::Disable(gl::BLEND);
+        gl::UseProgram(sky.id);
+        gl::UniformMatrix4fv(
+            sky.uniform("direction_from_clip"),
+            1,
+            gl::FALSE,
+            projection.world_direction_from_clip().to_cols_array().as_ptr(),
+        );
+        gl::BindVertexArray(sky_vao.vao);
+        gl::DrawArrays(gl::TRIANGLES, 0, 3);
+        gl::BindVertexArray(0);
+
+        // Meshes.
+        gl::Enable(gl::DEPTH_TEST);
+        gl::DepthFunc(gl::GREATER);
+        gl::DepthMask(gl::TRUE);
+        gl::UseProgram(mesh.program.id);
+        gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, light_buffer.buffers[0]);
+        gl::Uniform1i(mesh.light_count, job.lights.len() as i32);
+        gl::Uniform3f(mesh.ambient, job.ambient.x, job.ambient.y, job.ambient.z);
+    }
+    ctx.check_error("drawing the sky")?;
+    for inst in &scene.instances {
+        if rctx.progress.cancelled() {
+            return Err(EngineError::Cancelled);
+        }
+        if let Some(GpuPrototype::Mesh { buffers, count }) = gpu.get(&inst.prototype) {
+            let m = inst.world_from_object;
+            let normal = DMat3::from_mat4(m).inverse().transpose();
+            let normal: Mat3 = if normal.is_finite() { normal.as_mat3() } else { Mat3::ZERO };
+            let k = inst.material.kd;
+            // SAFETY: the mesh program is in use; the VAO and its index buffer are alive.
+            unsafe {
+                gl::UniformMatrix4fv(mesh.clip_from_object, 1, gl::FALSE, mat(clip_from_world * m).as_ptr());
+                gl::UniformMatrix4fv(mesh.world_from_object, 1, gl::FALSE, mat(m).as_ptr());
+                gl::UniformMatrix3fv(mesh.normal_to_world, 1, gl::FALSE, normal.to_cols_array().as_ptr());
+                gl::Uniform3f(mesh.kd, k.x, k.y, k.z);
+                gl::BindVertexArray(buffers.vao);
+                gl::DrawElements(gl::TRIANGLES, *count as i32, gl::UNSIGNED_INT, std::ptr::null());
+            }
+            rctx.progress.advance(1);
+        }
+    }
+    // SAFETY: the context is current.
+    unsafe {
+        gl::BindVertexArray(0);
+        gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, 0);
+        gl::UseProgram(0);
+    }
+    ctx.check_error("drawing preview meshes")?;
+
+    // Curves, one upload per prototype, opaque lines in the strand colours.
+    for (i, proto) in &gpu {
+        let GpuPrototype::Curves(curves) = proto else { continue };
+        let points: Vec<Vec3> = curves.points.iter().map(|&(p, _)| p).collect();
+        let mut colours = Vec::with_capacity(points.len());
+        let mut indices = Vec::new();
+        for s in 0..curves.strand_count() {
+            let start = curves.strand_starts[s] as usize;
+            let n = curves.strand(s).len();
+            let c = curves.strand_colours.get(s).copied().unwrap_or([1.0; 4]);
+            colours.extend(std::iter::repeat_n(c, n));
+            for k in start..(start + n).saturating_sub(1) {
+                indices.extend_from_slice(&[k as u32, k as u32 + 1]);
+            }
+        }
+        lines.upload_vertices(&points, &colours)?;
+        lines.upload_indices(&indices)?;
+        for inst in scene.instances.iter().filter(|inst| inst.prototype == *i) {
+            let m = (clip_from_world * inst.world_from_object).as_mat4();
+            fb.bind()?;
+            lines.draw_segments(&m, Blend::Opaque, indices.len())?;
+            rctx.progress.advance(1);
+        }
+    }
+    rctx.progress.finish();
+    let image = fb.read_image(&job.camera, DEFAULT_NEAR)?;
+    let stats = RenderStats {
+        build_seconds,
+        trace_seconds: trace_start.elapsed().as_secs_f64(),
+        threads: 1,
+        ..Default::default()
+    };
+    Ok(RenderOutput { image, stats })
+}
+
+fn mat(m: DMat4) -> [f32; 16] {
+    m.as_mat4().to_cols_array()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uv_sphere_vertices_lie_on_the_sphere_and_triangles_are_not_degenerate() {
+        let mut d = MeshData::default();
+        d.push_sphere(Vec3::new(1.0, 2.0, 3.0), 2.0);
+        for v in &d.vertices {
+            let p = Vec3::from_array(v.position);
+            assert!(((p - Vec3::new(1.0, 2.0, 3.0)).length() - 2.0).abs() < 1e-5);
+        }
+        assert_eq!(d.indices.len() as u32, 3 * (2 * SPHERE_SLICES * SPHERE_STACKS - 2 * SPHERE_SLICES));
+        for t in d.indices.chunks(3) {
+            let [a, b, c] = [t[0], t[1], t[2]].map(|i| Vec3::from_array(d.vertices[i as usize].position));
+            assert!((b - a).cross(c - a).length() > 1e-6, "degenerate triangle {t:?}");
+        }
+    }
+
+    #[test]
+    fn background_matches_the_ray_tracers_formula() {
+        assert_eq!(background(Vec3::X), Vec3::new(0.78, 0.84, 0.92));
+        assert!((background(Vec3::Y) - Vec3::new(0.16, 0.27, 0.52)).length() < 1e-6);
+        assert!((background(-Vec3::Y) - Vec3::new(0.32, 0.30, 0.30)).length() < 1e-6);
+    }
+}
