@@ -36,7 +36,8 @@ pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformO
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
 pub use traits::{
     Accelerator, Collider, ColliderFactory, ColliderShape, Hit, InstanceDesc, Primitive, Ray, RenderContext, RenderJob,
-    RenderOptions, RenderOutput, RenderStats, Renderer, SceneGeometry, ShadowProvider, TraceableScene,
+    RenderOptions, RenderOutput, RenderStats, Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory,
+    TraceableScene,
 };
 
 /// Re-exported so that plugins use the same vector types as the engine.

@@ -9,7 +9,9 @@ use std::sync::Arc;
 
 use crate::error::{EngineError, Result};
 use crate::params::{ParamSet, ParamSpec};
-use crate::traits::{Accelerator, Collider, ColliderFactory, ColliderShape, Primitive, Renderer};
+use crate::traits::{
+    Accelerator, Collider, ColliderFactory, ColliderShape, Primitive, Renderer, ShadowProviderFactory,
+};
 
 /// Something that adds primitives, accelerators or renderers to a [`Registry`].
 pub trait Plugin: 'static {
@@ -50,6 +52,7 @@ pub struct Registry {
     accelerators: Vec<Entry<dyn Accelerator>>,
     renderers: Vec<Entry<dyn Renderer>>,
     colliders: Vec<Entry<dyn ColliderFactory>>,
+    shadows: Vec<Entry<dyn ShadowProviderFactory>>,
 }
 
 impl Registry {
@@ -117,6 +120,21 @@ impl Registry {
         let plugin = self.owner();
         self.colliders.push(Entry { item: Arc::new(factory), plugin });
         Ok(())
+    }
+
+    pub fn register_shadow_provider_factory(&mut self, factory: impl ShadowProviderFactory + 'static) -> Result<()> {
+        let name = factory.name().to_string();
+        if let Some(e) = self.shadows.iter().find(|e| e.item.name() == name) {
+            return Err(EngineError::DuplicateName { what: "shadow provider factory", name, by: e.plugin.into() });
+        }
+        let plugin = self.owner();
+        self.shadows.push(Entry { item: Arc::new(factory), plugin });
+        Ok(())
+    }
+
+    /// The first registered shadow provider factory, if any.
+    pub fn shadow_provider_factory(&self) -> Option<Arc<dyn ShadowProviderFactory>> {
+        self.shadows.first().map(|e| e.item.clone())
     }
 
     /// A collider for `shape` from the first factory that handles it.

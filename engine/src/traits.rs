@@ -6,7 +6,7 @@ use glam::{DVec3, Mat4, Vec3};
 
 use crate::camera::Camera;
 use crate::error::Result;
-use crate::geometry::{Aabb, Geometry};
+use crate::geometry::{Aabb, CurveSet, Geometry};
 use crate::image::Image;
 use crate::lighting::PointLight;
 use crate::progress::Progress;
@@ -18,6 +18,11 @@ pub trait Primitive: Send + Sync {
     fn type_name(&self) -> &str;
     /// The backend-neutral description of its object-space geometry.
     fn geometry(&self) -> Result<Geometry>;
+    /// Figures about how it was made (e.g. hair: strands, segments, seconds), for
+    /// scripts (`node:stats()`) and benchmarks. Names are snake_case.
+    fn statistics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
 
 /// A ray; `direction` need not be unit length.
@@ -123,6 +128,21 @@ pub trait Collider: Send + Sync {
 pub trait ShadowProvider: Send + Sync {
     /// 1 when fully lit, 0 when fully shadowed.
     fn visibility(&self, light: usize, point: Vec3) -> f32;
+}
+
+/// Builds [`ShadowProvider`]s for the lights of a render from geometry the ray tracer
+/// does not trace itself (hair strands, given in world space).
+pub trait ShadowProviderFactory: Send + Sync {
+    fn name(&self) -> &str;
+    /// A provider for `lights` (indexed as in the render) casting the shadows of
+    /// `occluders`, each curve set with its world-from-object matrix; `resolution` is the
+    /// side of each depth map in texels.
+    fn build(
+        &self,
+        lights: &[PointLight],
+        occluders: &[(Arc<CurveSet>, Mat4)],
+        resolution: u32,
+    ) -> Result<Arc<dyn ShadowProvider>>;
 }
 
 /// Options the user sets for a render.
