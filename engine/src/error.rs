@@ -11,6 +11,8 @@ pub enum EngineError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("cannot write image {path}: {message}")]
     ImageWrite { path: PathBuf, message: String },
+    #[error("cannot write {path}: {message}")]
+    FileWrite { path: PathBuf, message: String },
     #[error("an image of {width} x {height} pixels is too large: {reason}")]
     ImageTooLarge { width: u64, height: u64, reason: String },
     #[error("plugin `{0}` is already registered")]

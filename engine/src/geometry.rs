@@ -6,9 +6,13 @@
 //! object space, in `f32` because that is what ray-tracing and raster backends consume.
 
 use std::fmt;
+use std::io::Write;
+use std::path::Path;
 use std::sync::Arc;
 
-use glam::Vec3;
+use glam::{DMat3, DMat4, Vec3};
+
+use crate::error::{EngineError, Result};
 
 /// An axis-aligned box.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -118,6 +122,54 @@ impl CurveSet {
     pub fn segment_count(&self) -> usize {
         (0..self.strand_count()).map(|i| self.strand(i).len().saturating_sub(1)).sum()
     }
+
+    /// Writes the strands in Mitsuba's curve text format: one `x y z radius` line per
+    /// point, a blank line between strands. Points are mapped by `world_from_object`;
+    /// radii are scaled by the transform's mean scale, `|det|^(1/3)` of its linear part.
+    /// Numbers are printed in the shortest form that reads back to the same `f32`, so the
+    /// output is byte-identical for identical curves.
+    pub fn write_mitsuba_to(&self, out: &mut dyn Write, world_from_object: DMat4) -> std::io::Result<()> {
+        let scale = DMat3::from_mat4(world_from_object).determinant().abs().cbrt();
+        let mut line = String::with_capacity(64);
+        for i in 0..self.strand_count() {
+            if i > 0 {
+                out.write_all(b"\n")?;
+            }
+            for &(p, r) in self.strand(i) {
+                use fmt::Write as _;
+                let w = world_from_object.transform_point3(p.as_dvec3()).as_vec3();
+                line.clear();
+                let _ = writeln!(line, "{} {} {} {}", w.x, w.y, w.z, (f64::from(r) * scale) as f32);
+                out.write_all(line.as_bytes())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// [`CurveSet::write_mitsuba_to`] into the file `path`, atomically: the text goes to
+    /// a temporary file beside it, which is renamed over `path` only once complete, so a
+    /// reader never sees half a file and a failed write leaves any old file intact.
+    pub fn write_mitsuba(&self, path: &Path, world_from_object: DMat4) -> Result<()> {
+        let err = |message: String| EngineError::FileWrite { path: path.to_path_buf(), message };
+        let name = path.file_name().ok_or_else(|| err("the path names no file".into()))?;
+        let mut tmp_name = std::ffi::OsString::from(".");
+        tmp_name.push(name);
+        // Unique per process and moment, so concurrent writers never share a temporary.
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        tmp_name.push(format!(".{}-{nanos}.tmp", std::process::id()));
+        let tmp = path.with_file_name(tmp_name);
+        let write = || -> std::io::Result<()> {
+            let file = std::fs::File::create(&tmp)?;
+            let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
+            self.write_mitsuba_to(&mut out, world_from_object)?;
+            out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(e.to_string())
+        })
+    }
 }
 
 /// The result of a custom primitive's ray intersection, in object space.
@@ -180,5 +232,50 @@ impl Geometry {
                 .fold(Aabb::EMPTY, |b, &(p, r)| b.union(Aabb::new(p - Vec3::splat(r), p + Vec3::splat(r)))),
             Geometry::Custom(c) => (0..c.part_count()).fold(Aabb::EMPTY, |b, i| b.union(c.bounds(i))),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+
+    fn two_strands() -> CurveSet {
+        CurveSet {
+            points: vec![
+                (Vec3::new(0.0, 1.0, 0.0), 0.5),
+                (Vec3::new(0.0, 2.0, 0.25), 0.5),
+                (Vec3::new(1.0, 0.0, 0.0), 0.125),
+                (Vec3::new(2.0, 0.0, 0.0), 0.125),
+                (Vec3::new(3.0, 0.0, 0.0), 0.125),
+            ],
+            strand_starts: vec![0, 2],
+            strand_colours: vec![[1.0; 4]; 2],
+        }
+    }
+
+    #[test]
+    fn mitsuba_curves_are_one_point_per_line_with_blank_lines_between_strands() {
+        let m = DMat4::from_translation(DVec3::new(0.0, 0.0, 1.0)) * DMat4::from_scale(DVec3::splat(2.0));
+        let mut out = Vec::new();
+        two_strands().write_mitsuba_to(&mut out, m).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert_eq!(text, "0 2 1 1\n0 4 1.5 1\n\n2 0 1 0.25\n4 0 1 0.25\n6 0 1 0.25\n");
+    }
+
+    #[test]
+    fn mitsuba_files_are_written_atomically_and_replace_old_ones() {
+        let dir = std::env::temp_dir().join(format!("grsh-curves-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("hair.txt");
+        std::fs::write(&path, "old").unwrap();
+        two_strands().write_mitsuba(&path, DMat4::IDENTITY).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with("0 1 0 0.5\n"), "{text}");
+        let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(leftovers.len(), 1, "{leftovers:?}");
+        let e = two_strands().write_mitsuba(&dir.join("missing/hair.txt"), DMat4::IDENTITY).unwrap_err();
+        assert!(e.to_string().contains("cannot write"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
