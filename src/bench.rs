@@ -15,8 +15,24 @@ use std::time::Instant;
 use grsh_engine::Registry;
 use grsh_gr::{RenderRecord, Session, SessionOptions};
 
+/// Which measurements to make.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Suite {
+    /// Ray tracing: nonhier.lua and macho-cows.lua at 512².
+    Rays,
+    /// Hair growth: the standard groom (50,000 strands × 16 segments) with a Lua force
+    /// field and with a constant force.
+    Hair,
+    /// Everything.
+    All,
+}
+
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
+    /// What to measure.
+    #[arg(value_enum, default_value = "all")]
+    suite: Suite,
+
     /// Folder holding nonhier.lua, macho-cows.lua and their OBJ files
     /// [default: ../shared/cs488/a4-2024 when it exists].
     #[arg(long, value_name = "DIR")]
@@ -39,6 +55,79 @@ struct Case {
 const CASES: &[Case] = &[Case { script: "nonhier.lua", samples: 1 }, Case { script: "macho-cows.lua", samples: 4 }];
 
 pub fn run(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> Result<(), String> {
+    if matches!(args.suite, Suite::Rays | Suite::All) {
+        rays(args, registry.clone(), base.clone())?;
+    }
+    if matches!(args.suite, Suite::Hair | Suite::All) {
+        hair(args, registry, base)?;
+    }
+    Ok(())
+}
+
+/// The standard groom, as a script: `FORCE` is replaced by the force parameter.
+const GROOM: &str = r#"
+-- Gravity plus a styling term: a sweep towards the back that grows with distance from
+-- the crown, and a little pull towards the face's midline.
+function style(theta, phi, fx, fy, fz, x, y, z)
+  local sweep = 0.35 * (1.1 - y)
+  return {-0.15 * x, -1.0, -sweep}
+end
+-- The ellipsoid's area (Knud Thomsen's formula) sets the density for 50,000 strands.
+local a, b, c, p = 0.9, 1.1, 1.0, 1.6075
+local area = 4 * math.pi * (((a*b)^p + (a*c)^p + (b*c)^p) / 3) ^ (1 / p)
+groom = gr.hair('groom', {radii = {a, b, c}, density = 50000 / area, segments = 16,
+                          length = 0.7, force = FORCE, seed = 7})
+bench_stats = groom:stats()
+"#;
+
+fn hair(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> Result<(), String> {
+    let runs = args.runs.max(1);
+    let work = std::env::temp_dir().join(format!("grsh-bench-hair-{}", std::process::id()));
+    std::fs::create_dir_all(&work).map_err(|e| format!("{}: {e}", work.display()))?;
+    println!("\nhair growth: the standard groom, best and median of {runs} runs (load average {})", load_average());
+    println!(
+        "{:<16} {:>8} {:>9}  {:>17}  {:>11} {:>13}  {:>8}",
+        "force", "strands", "segments", "script → strands", "strands/s", "segments/s", "in Lua"
+    );
+    let result = (|| -> Result<(), String> {
+        for (label, force) in [("Lua function", "style"), ("constant", "{0, -1, 0}")] {
+            let script = work.join("groom.lua");
+            std::fs::write(&script, GROOM.replace("FORCE", force)).map_err(|e| e.to_string())?;
+            let mut times = Vec::new();
+            let mut last = Vec::new();
+            for _ in 0..runs {
+                let session = Session::new(registry.clone(), SessionOptions { quiet: true, ..base.clone() })
+                    .map_err(|e| e.to_string())?;
+                let t = Instant::now();
+                session.run_file(&script, &[]).map_err(|e| e.to_string())?;
+                times.push(t.elapsed().as_secs_f64());
+                let stats: mlua::Table = session.lua().globals().get("bench_stats").map_err(|e| e.to_string())?;
+                last = stats.pairs::<String, f64>().filter_map(|kv| kv.ok()).collect();
+            }
+            times.sort_by(f64::total_cmp);
+            let get = |k: &str| last.iter().find(|(n, _)| n == k).map_or(f64::NAN, |(_, v)| *v);
+            let (strands, segments) = (get("strands"), get("segments"));
+            let best = times[0];
+            let lua_share = get("script_seconds") / get("seconds");
+            println!(
+                "{:<16} {:>8} {:>9}  {:>7.3} / {:<7.3}s  {:>11.0} {:>13.0}  {:>7.0}%",
+                label,
+                strands,
+                segments,
+                best,
+                times[times.len() / 2],
+                strands / best,
+                segments / best,
+                100.0 * lua_share
+            );
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&work);
+    result
+}
+
+fn rays(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> Result<(), String> {
     let dir = match &args.scenes {
         Some(d) => d.clone(),
         None => {

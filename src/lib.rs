@@ -117,6 +117,8 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
     let mut r = Registry::new();
     r.add(grsh_embree::EmbreePlugin)?;
     r.add(grsh_raytracer::RayTracerPlugin)?;
+    r.add(grsh_ellipsoid::EllipsoidPlugin)?;
+    r.add(grsh_hair::HairPlugin)?;
     Ok(r)
 }
 

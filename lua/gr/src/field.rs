@@ -30,9 +30,17 @@ impl LuaField {
             (Some(src), Some(line)) => format!("{src}:{line}"),
             _ => "?".into(),
         };
-        let name = match label.or(info.name) {
+        // A function passed by value has no name of its own; if a global holds it, that
+        // global's name is what the script's author calls it.
+        let global_name = || {
+            lua.globals().pairs::<Value, Value>().filter_map(|kv| kv.ok()).find_map(|(k, v)| match (k, v) {
+                (Value::String(k), Value::Function(g)) if g == func => Some(k.to_string_lossy()),
+                _ => None,
+            })
+        };
+        let name = match label.or_else(global_name).or(info.name) {
             Some(n) => format!("`{n}` (defined at {at})"),
-            None => format!("the function defined at {at}"),
+            None => format!("(anonymous, defined at {at})"),
         };
         LuaField { lua: lua.clone(), func, name }
     }

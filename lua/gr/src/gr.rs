@@ -525,6 +525,14 @@ impl UserData for NodeRef {
         });
         m.add_method("render", |lua, this, a: MultiValue| render(lua, "node:render", a, Some(this.0)));
         m.add_method("name", |lua, this, ()| Ok(state(lua)?.graph.node(this.0).name.clone()));
+        m.add_method("write_strands", |lua, this, a: MultiValue| write_strands(lua, this.0, a));
+        m.add_method("stats", |lua, this, ()| {
+            let stats = match &state(lua)?.graph.node(this.0).kind {
+                NodeKind::Geometry { primitive, .. } => primitive.statistics(),
+                _ => Vec::new(),
+            };
+            lua.create_table_from(stats)
+        });
         m.add_meta_method(MetaMethod::ToString, |lua, this, ()| {
             Ok(format!("node '{}'", state(lua)?.graph.node(this.0).name))
         });
@@ -533,12 +541,99 @@ impl UserData for NodeRef {
                 Value::String(s) => s.to_string_lossy(),
                 other => describe(other),
             };
-            const METHODS: &[&str] = &["add_child", "set_material", "translate", "scale", "rotate", "render", "name"];
+            const METHODS: &[&str] = &[
+                "add_child",
+                "set_material",
+                "translate",
+                "scale",
+                "rotate",
+                "render",
+                "name",
+                "write_strands",
+                "stats",
+            ];
             let names: Vec<String> = METHODS.iter().map(|s| s.to_string()).collect();
             let hint = suggest(&key, &names).replace("gr.", "node:");
             Err(located(lua, format!("nodes have no method `{key}`{hint}")))
         });
     }
+}
+
+/// `node:write_strands(path [, root])`: the node's curves (hair strands) in world
+/// coordinates, in Mitsuba's curve text format. Without `root`, the world is the node's
+/// one path up to a parentless ancestor; a node instanced several times needs `root`,
+/// and then every occurrence below it is written.
+fn write_strands(lua: &Lua, id: NodeId, a: MultiValue) -> mlua::Result<()> {
+    let a = Args::between(lua, "node:write_strands", &["file name", "root node"], 1, a)?;
+    let file = a.string(0)?;
+    let root = match a.value(1) {
+        Value::Nil => None,
+        _ => Some(node_arg(&a, 1)?),
+    };
+    let fail = |m: String| located(lua, format!("node:write_strands: {m}"));
+    let (name, primitive, worlds, quiet) = {
+        let mut st = state(lua)?;
+        let (era, _) = st.era.decide();
+        let node = st.graph.node(id);
+        let NodeKind::Geometry { primitive, .. } = &node.kind else {
+            return Err(fail(format!("`{}` is not a geometry node, so it has no strands", node.name)));
+        };
+        let (name, primitive) = (node.name.clone(), primitive.clone());
+        let worlds = match root {
+            Some(r) => {
+                let flat = st.graph.flatten(r, era.order()).map_err(|e| fail(e.to_string()))?;
+                let w: Vec<_> = flat.instances.iter().filter(|i| i.node == id).map(|i| i.world_from_object).collect();
+                if w.is_empty() {
+                    return Err(fail(format!("`{name}` is not below `{}`", st.graph.node(r).name)));
+                }
+                w
+            }
+            None => {
+                let w = st.graph.world_matrices(id, era.order(), 1).map_err(|e| fail(e.to_string()))?;
+                if w.len() > 1 {
+                    return Err(fail(format!(
+                        "`{name}` appears {} times in the scene; pass the root whose occurrences to write: node:write_strands(file, root)",
+                        w.len()
+                    )));
+                }
+                // The node's own transform counts, as in a render (its geometry is in its
+                // object space below its own matrix).
+                w
+            }
+        };
+        (name, primitive, worlds, st.options.quiet)
+    };
+    let geometry = primitive.geometry().map_err(|e| fail(e.to_string()))?;
+    let grsh_engine::Geometry::Curves(curves) = geometry else {
+        return Err(fail(format!(
+            "`{name}` is a {}, not hair: only curve primitives have strands",
+            primitive.type_name()
+        )));
+    };
+    let path = Path::new(&file);
+    if worlds.len() == 1 {
+        curves.write_mitsuba(path, worlds[0]).map_err(|e| fail(e.to_string()))?;
+    } else {
+        // Several occurrences: one file, occurrences separated like strands.
+        let mut all = grsh_engine::CurveSet::default();
+        for w in &worlds {
+            // Radii scale with the transform's mean scale, as `write_mitsuba` does.
+            let s = grsh_engine::glam::DMat3::from_mat4(*w).determinant().abs().cbrt();
+            for i in 0..curves.strand_count() {
+                all.strand_starts.push(all.points.len() as u32);
+                all.strand_colours.push(curves.strand_colours.get(i).copied().unwrap_or([1.0; 4]));
+                for &(p, r) in curves.strand(i) {
+                    let q = w.transform_point3(p.as_dvec3()).as_vec3();
+                    all.points.push((q, (r as f64 * s) as f32));
+                }
+            }
+        }
+        all.write_mitsuba(path, grsh_engine::glam::DMat4::IDENTITY).map_err(|e| fail(e.to_string()))?;
+    }
+    if !quiet {
+        eprintln!("grsh: wrote {} strands of `{name}` to {file}", curves.strand_count() * worlds.len());
+    }
+    Ok(())
 }
 
 fn three_numbers(lua: &Lua, fname: &str, a: MultiValue) -> mlua::Result<DVec3> {
