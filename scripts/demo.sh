@@ -9,7 +9,7 @@ mkdir -p out
 root=$PWD
 for scene in examples/scenes/*.lua; do
   echo "== $scene" >&2
-  (cd out && "$root/target/release/grsh" "$root/$scene")
+  (cd out && "$root/target/release/grsh" --samples 4 "$root/$scene")
 done
 echo "demo: images are in $root/out/" >&2
 ls -1 out/*.png >&2

@@ -123,6 +123,17 @@ impl CurveSet {
         (0..self.strand_count()).map(|i| self.strand(i).len().saturating_sub(1)).sum()
     }
 
+    /// Every segment as (strand, index of its first point), numbered strand by strand:
+    /// this is the numbering of [`crate::Hit::part`] for curves, which every accelerator
+    /// must follow.
+    pub fn segments(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        (0..self.strand_count()).flat_map(move |s| {
+            let first = self.strand_starts[s];
+            let count = self.strand(s).len().saturating_sub(1) as u32;
+            (0..count).map(move |k| (s as u32, first + k))
+        })
+    }
+
     /// Writes the strands in Mitsuba's curve text format: one `x y z radius` line per
     /// point, a blank line between strands. Points are mapped by `world_from_object`;
     /// radii are scaled by the transform's mean scale, `|det|^(1/3)` of its linear part.

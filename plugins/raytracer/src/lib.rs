@@ -17,11 +17,14 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use std::sync::Arc;
+
 use grsh_engine::camera::RayGenerator;
-use grsh_engine::glam::Vec3;
+use grsh_engine::glam::{Mat3, Vec3};
+use grsh_engine::lighting::hair_colour;
 use grsh_engine::{
-    EngineError, Hit, Image, Plugin, Ray, Registry, RenderContext, RenderJob, RenderOutput, RenderStats, Renderer,
-    Result, SceneGeometry, TraceableScene,
+    CurveSet, EngineError, Geometry, Hit, Image, Material, Plugin, Ray, Registry, RenderContext, RenderJob,
+    RenderOutput, RenderStats, Renderer, Result, SceneGeometry, TraceableScene,
 };
 use rayon::prelude::*;
 
@@ -60,20 +63,44 @@ pub fn background(direction: Vec3) -> Vec3 {
     }
 }
 
+/// What lighting a hit on hair needs: each segment's strand and first point, in the
+/// numbering accelerators use for curve hits ([`CurveSet::segments`]).
+struct HairLookup {
+    curves: Arc<CurveSet>,
+    segments: Vec<(u32, u32)>,
+}
+
+/// Per-instance shading data.
+struct InstanceShading {
+    material: Material,
+    /// Index into [`Shading::hair`] when the instance is a curve set.
+    hair: Option<usize>,
+    world_from_object: Mat3,
+}
+
 /// Per-render constants the shading loop reads.
 struct Shading<'a> {
     job: &'a RenderJob<'a>,
     ctx: &'a RenderContext<'a>,
     scene: &'a dyn TraceableScene,
-    /// Material of each accelerator instance (same order as the flat scene's instances).
-    materials: Vec<grsh_engine::Material>,
+    /// One entry per accelerator instance (same order as the flat scene's instances).
+    instances: Vec<InstanceShading>,
+    hair: Vec<HairLookup>,
 }
+
+/// Hair whose script set no material gets this highlight, so it still shines.
+const HAIR_SPECULAR: Vec3 = Vec3::splat(0.3);
+const HAIR_EXPONENT: f32 = 30.0;
 
 impl Shading<'_> {
     /// Colour of the surface hit by `ray`, with shadow rays counted into `shadow_rays`.
     #[inline]
     fn shade(&self, ray: &Ray, hit: &Hit, shadow_rays: &mut u64) -> Vec3 {
-        let m = &self.materials[hit.instance as usize];
+        let inst = &self.instances[hit.instance as usize];
+        if let Some(h) = inst.hair {
+            return self.shade_hair(ray, hit, inst, &self.hair[h], shadow_rays);
+        }
+        let m = &inst.material;
         let p = ray.origin + ray.direction * hit.t;
         let v = (-ray.direction).normalize();
         let mut n = hit.normal.normalize_or_zero();
@@ -117,6 +144,54 @@ impl Shading<'_> {
     }
 }
 
+impl Shading<'_> {
+    /// Hair is lit with the hair lighting model (`grsh_engine::lighting::hair_colour`):
+    /// the strand's colour, diffuse sin θ and specular cosⁿ(π − φ − θ) about the segment's
+    /// tangent; a point in shadow gets the ambient term only.
+    fn shade_hair(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        inst: &InstanceShading,
+        hair: &HairLookup,
+        shadow_rays: &mut u64,
+    ) -> Vec3 {
+        let Some(&(strand, first)) = hair.segments.get(hit.part as usize) else { return Vec3::ZERO };
+        let (a, _) = hair.curves.points[first as usize];
+        let (b, radius) = hair.curves.points[first as usize + 1];
+        let tangent = (inst.world_from_object * (b - a)).normalize_or_zero();
+        let rgba = hair.curves.strand_colours.get(strand as usize).copied().unwrap_or([1.0; 4]);
+        let colour = Vec3::new(rgba[0], rgba[1], rgba[2]);
+        let (specular, exponent) = if inst.material == grsh_engine::scene::DEFAULT_MATERIAL {
+            (HAIR_SPECULAR, HAIR_EXPONENT)
+        } else {
+            (inst.material.ks, inst.material.shininess)
+        };
+        let p = ray.origin + ray.direction * hit.t;
+        let v = (-ray.direction).normalize();
+        // Start shadow rays beyond the strand's own thickness.
+        let scale = inst.world_from_object.determinant().abs().cbrt();
+        let eps = 1e-4 * (1.0 + p.abs().max_element()) + 2.5 * radius * scale;
+        let lights = self.job.lights.iter().enumerate().filter_map(|(li, light)| {
+            let to_light = light.position.as_vec3() - p;
+            let d = to_light.length();
+            if d <= eps {
+                return None;
+            }
+            let l = to_light / d;
+            if self.job.options.shadows {
+                *shadow_rays += 1;
+                if self.scene.occluded(&Ray { origin: p + l * eps, direction: l }, 0.0, d - 2.0 * eps) {
+                    return None;
+                }
+            }
+            let visibility: f32 = self.ctx.shadow_providers.iter().map(|s| s.visibility(li, p)).product();
+            (visibility > 0.0).then(|| (l, light.colour * light.attenuation(d) * visibility))
+        });
+        hair_colour(colour, specular, exponent, self.job.ambient, tangent, v, lights)
+    }
+}
+
 impl Renderer for RayTracer {
     fn name(&self) -> &str {
         "raytracer"
@@ -131,12 +206,25 @@ impl Renderer for RayTracer {
         let scene = ctx.accelerator.build(&geometry)?;
         let build_seconds = build_start.elapsed().as_secs_f64();
 
-        let shading = Shading {
-            job,
-            ctx,
-            scene: scene.as_ref(),
-            materials: job.scene.instances.iter().map(|i| i.material).collect(),
-        };
+        let mut hair = Vec::new();
+        let mut hair_of_prototype = vec![None; geometry.prototypes.len()];
+        for (i, g) in geometry.prototypes.iter().enumerate() {
+            if let Geometry::Curves(c) = g {
+                hair_of_prototype[i] = Some(hair.len());
+                hair.push(HairLookup { curves: c.clone(), segments: c.segments().collect() });
+            }
+        }
+        let instances = job
+            .scene
+            .instances
+            .iter()
+            .map(|i| InstanceShading {
+                material: i.material,
+                hair: hair_of_prototype[i.prototype],
+                world_from_object: Mat3::from_mat4(i.world_from_object.as_mat4()),
+            })
+            .collect();
+        let shading = Shading { job, ctx, scene: scene.as_ref(), instances, hair };
 
         let trace_start = Instant::now();
         ctx.accelerator.prepare_thread();
