@@ -67,6 +67,19 @@ struct RenderFlags {
     #[arg(long, global = true)]
     no_shadows: bool,
 
+    /// How to draw hair: `full` (hair lighting, shadows, every strand) or `quick` (the
+    /// seed's interactive level: unlit, every fourth strand).
+    #[arg(long, value_name = "LEVEL", default_value = "full", value_parser = parse_hair, global = true)]
+    hair: grsh_gr::HairQuality,
+
+    /// Texels on a side of each of the six depth maps of a light's hair shadow cube.
+    #[arg(long, value_name = "N", default_value_t = 512, global = true)]
+    shadow_resolution: u32,
+
+    /// Print how long each stage of every render took.
+    #[arg(short, long, global = true)]
+    verbose: bool,
+
     /// List the registered plugins and the primitive types they add to `gr`, then exit.
     #[arg(long)]
     plugins: bool,
@@ -102,6 +115,14 @@ fn parse_samples(s: &str) -> Result<u32, String> {
     Ok(n)
 }
 
+fn parse_hair(s: &str) -> Result<grsh_gr::HairQuality, String> {
+    match s {
+        "full" => Ok(grsh_gr::HairQuality::Full),
+        "quick" => Ok(grsh_gr::HairQuality::Quick),
+        _ => Err(format!("`{s}` is not a hair level: use full or quick")),
+    }
+}
+
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT, e.g. 512x512"))?;
     let w: u32 = w.trim().parse().map_err(|_| format!("width `{w}` is not a whole number"))?;
@@ -119,6 +140,8 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
     r.add(grsh_raytracer::RayTracerPlugin)?;
     r.add(grsh_ellipsoid::EllipsoidPlugin)?;
     r.add(grsh_hair::HairPlugin)?;
+    r.add(grsh_shadow_cube::ShadowCubePlugin)?;
+    r.add(grsh_gl::GlPlugin)?;
     Ok(r)
 }
 
@@ -160,6 +183,9 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         samples_per_pixel: flags.samples,
         size_override: flags.size,
         shadows: !flags.no_shadows,
+        hair_quality: flags.hair,
+        shadow_resolution: flags.shadow_resolution,
+        verbose: flags.verbose,
     };
     if let Some(Command::Bench(args)) = &cli.command {
         return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS);

@@ -35,9 +35,9 @@ pub use progress::Progress;
 pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
 pub use traits::{
-    Accelerator, Collider, ColliderFactory, ColliderShape, Hit, InstanceDesc, Primitive, Ray, RenderContext, RenderJob,
-    RenderOptions, RenderOutput, RenderStats, Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory,
-    TraceableScene,
+    Accelerator, Collider, ColliderFactory, ColliderShape, CompositeJob, CompositeOutput, Hit, InstanceDesc,
+    LitStrands, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput, RenderStats, Renderer,
+    SceneGeometry, ShadowProvider, ShadowProviderFactory, StrandCompositor, TraceableScene,
 };
 
 /// Re-exported so that plugins use the same vector types as the engine.

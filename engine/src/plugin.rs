@@ -10,7 +10,7 @@ use std::sync::Arc;
 use crate::error::{EngineError, Result};
 use crate::params::{ParamSet, ParamSpec};
 use crate::traits::{
-    Accelerator, Collider, ColliderFactory, ColliderShape, Primitive, Renderer, ShadowProviderFactory,
+    Accelerator, Collider, ColliderFactory, ColliderShape, Primitive, Renderer, ShadowProviderFactory, StrandCompositor,
 };
 
 /// Something that adds primitives, accelerators or renderers to a [`Registry`].
@@ -53,6 +53,7 @@ pub struct Registry {
     renderers: Vec<Entry<dyn Renderer>>,
     colliders: Vec<Entry<dyn ColliderFactory>>,
     shadows: Vec<Entry<dyn ShadowProviderFactory>>,
+    compositors: Vec<Entry<dyn StrandCompositor>>,
 }
 
 impl Registry {
@@ -135,6 +136,21 @@ impl Registry {
     /// The first registered shadow provider factory, if any.
     pub fn shadow_provider_factory(&self) -> Option<Arc<dyn ShadowProviderFactory>> {
         self.shadows.first().map(|e| e.item.clone())
+    }
+
+    pub fn register_strand_compositor(&mut self, compositor: impl StrandCompositor + 'static) -> Result<()> {
+        let name = compositor.name().to_string();
+        if let Some(e) = self.compositors.iter().find(|e| e.item.name() == name) {
+            return Err(EngineError::DuplicateName { what: "strand compositor", name, by: e.plugin.into() });
+        }
+        let plugin = self.owner();
+        self.compositors.push(Entry { item: Arc::new(compositor), plugin });
+        Ok(())
+    }
+
+    /// The first registered strand compositor, if any.
+    pub fn strand_compositor(&self) -> Option<Arc<dyn StrandCompositor>> {
+        self.compositors.first().map(|e| e.item.clone())
     }
 
     /// A collider for `shape` from the first factory that handles it.

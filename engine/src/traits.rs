@@ -145,6 +145,46 @@ pub trait ShadowProviderFactory: Send + Sync {
     ) -> Result<Arc<dyn ShadowProvider>>;
 }
 
+/// Strands ready to draw: world-space polylines with a lit colour and an alpha at every
+/// point.
+#[derive(Clone, Debug, Default)]
+pub struct LitStrands {
+    pub points: Vec<Vec3>,
+    pub colours: Vec<[f32; 4]>,
+    /// Index into `points` where each strand starts; strand `i` ends where `i + 1` starts.
+    pub strand_starts: Vec<u32>,
+}
+
+/// What a [`StrandCompositor`] draws: lit strands over a rendered image, seen by the
+/// camera that made it.
+#[derive(Clone, Copy)]
+pub struct CompositeJob<'a> {
+    pub camera: Camera,
+    pub strands: &'a LitStrands,
+    /// Colour and depth (distance along the primary ray) to draw over; its size is the
+    /// output's.
+    pub background: &'a Image,
+    /// Blend strands back to front with their alpha (the seed's pixel blending); `false`
+    /// draws them opaque (the seed's `NO_PIXEL_BLEND`).
+    pub blend: bool,
+}
+
+/// A composited image and what each stage cost, as (stage, seconds) pairs.
+#[derive(Clone, Debug)]
+pub struct CompositeOutput {
+    pub image: Image,
+    pub timings: Vec<(&'static str, f64)>,
+    /// Segments drawn.
+    pub segments: u64,
+}
+
+/// Draws strands over an image (the GL plugin's hair pass): segments sorted by depth,
+/// alpha-blended back to front, hidden where the image's depth is nearer.
+pub trait StrandCompositor: Send + Sync {
+    fn name(&self) -> &str;
+    fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput>;
+}
+
 /// Options the user sets for a render.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {

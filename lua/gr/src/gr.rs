@@ -457,10 +457,36 @@ fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::
         options: RenderOptions { samples_per_pixel: options.samples_per_pixel, shadows: options.shadows },
     };
     let progress = TerminalProgress::new(options.quiet, file.clone());
-    let ctx = RenderContext { accelerator: accelerator.as_ref(), shadow_providers: &[], progress: &progress };
-    let out = renderer.render(&job, &ctx).map_err(fail)?;
+    // Hair goes through the seed's pixel-blending pass when a strand compositor is
+    // registered; otherwise the ray tracer draws it as curves.
+    let parts = crate::hairpass::split(&flat).map_err(fail)?;
+    let compositor = registry.strand_compositor();
+    let (image, stats, stages) = match compositor {
+        Some(compositor) if !parts.hair.is_empty() => {
+            let job = RenderJob { scene: &parts.surfaces, ..job };
+            let tools = crate::hairpass::Tools {
+                registry: &registry,
+                renderer: renderer.as_ref(),
+                accelerator: accelerator.as_ref(),
+                compositor: compositor.as_ref(),
+                progress: &progress,
+                quality: options.hair_quality,
+                shadow_resolution: options.shadow_resolution,
+            };
+            let frame = crate::hairpass::render_with_hair(&job, &parts, &tools).map_err(fail)?;
+            (frame.image, frame.stats, frame.stages)
+        }
+        _ => {
+            let ctx = RenderContext { accelerator: accelerator.as_ref(), shadow_providers: &[], progress: &progress };
+            let out = renderer.render(&job, &ctx).map_err(fail)?;
+            (out.image, out.stats, Vec::new())
+        }
+    };
     let path = Path::new(&file);
-    out.image.write_png(path).map_err(fail)?;
+    let write_start = Instant::now();
+    image.write_png(path).map_err(fail)?;
+    let mut stages = stages;
+    stages.push(("png", write_start.elapsed().as_secs_f64()));
     let seconds = started.elapsed().as_secs_f64();
     if !options.quiet {
         eprintln!(
@@ -471,7 +497,11 @@ fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::
             if flat.instances.len() == 1 { "" } else { "s" },
         );
     }
-    state(lua)?.renders.push(RenderRecord { file: path.to_path_buf(), width, height, stats: out.stats, seconds });
+    if options.verbose {
+        let list: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {:.1} ms", s * 1e3)).collect();
+        eprintln!("grsh: {file}: {}", list.join(", "));
+    }
+    state(lua)?.renders.push(RenderRecord { file: path.to_path_buf(), width, height, stats, seconds, stages });
     Ok(())
 }
 

@@ -13,8 +13,10 @@ mod args;
 mod era;
 mod field;
 mod gr;
+mod hairpass;
 mod progress;
 mod session;
 
 pub use era::{Era, EraSetting};
+pub use hairpass::HairQuality;
 pub use session::{RenderRecord, RunOutcome, ScriptError, Session, SessionOptions};

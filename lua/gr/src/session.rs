@@ -21,6 +21,12 @@ pub struct SessionOptions {
     pub size_override: Option<(u32, u32)>,
     /// Trace shadow rays (turned off only by benchmarks).
     pub shadows: bool,
+    /// Full hair rendering, or the seed's quick level.
+    pub hair_quality: crate::HairQuality,
+    /// Texels on a side of each of the six shadow-cube depth maps.
+    pub shadow_resolution: u32,
+    /// Print each render's stage times.
+    pub verbose: bool,
 }
 
 impl SessionOptions {
@@ -36,7 +42,16 @@ impl SessionOptions {
 
 impl Default for SessionOptions {
     fn default() -> Self {
-        SessionOptions { era: EraSetting::Auto, quiet: false, samples_per_pixel: 1, size_override: None, shadows: true }
+        SessionOptions {
+            era: EraSetting::Auto,
+            quiet: false,
+            samples_per_pixel: 1,
+            size_override: None,
+            shadows: true,
+            hair_quality: crate::HairQuality::Full,
+            shadow_resolution: 512,
+            verbose: false,
+        }
     }
 }
 
@@ -49,6 +64,8 @@ pub struct RenderRecord {
     pub stats: RenderStats,
     /// Seconds for the whole call: flattening, building, tracing and writing the PNG.
     pub seconds: f64,
+    /// Seconds per stage (shadow cube, ray tracing, hair lighting, sort, draw, png, ...).
+    pub stages: Vec<(&'static str, f64)>,
 }
 
 /// What a script left behind.

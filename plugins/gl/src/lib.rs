@@ -56,9 +56,9 @@ pub use context::{Framebuffer, GlContext, BACKEND, INSTALL_HINT};
 pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings, LineMode};
 pub use preview::PreviewRenderer;
 
-use grsh_engine::{Plugin, Registry, Result};
+use grsh_engine::{CompositeJob, CompositeOutput, Plugin, Registry, Result, StrandCompositor};
 
-/// Registers [`PreviewRenderer`] (`"gl-preview"`).
+/// Registers [`PreviewRenderer`] (`"gl-preview"`) and [`GlCompositor`] (`"gl-hair"`).
 #[derive(Debug, Default)]
 pub struct GlPlugin;
 
@@ -67,6 +67,51 @@ impl Plugin for GlPlugin {
         "gl"
     }
     fn build(&self, registry: &mut Registry) -> Result<()> {
-        registry.register_renderer(PreviewRenderer)
+        registry.register_renderer(PreviewRenderer)?;
+        registry.register_strand_compositor(GlCompositor)
+    }
+}
+
+/// The hair pass as an engine [`StrandCompositor`]: a headless context per call (a GL
+/// context lives on one thread, and a call may come from any), the background loaded
+/// into the framebuffer, sorted segments blended over it, the result read back.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct GlCompositor;
+
+impl StrandCompositor for GlCompositor {
+    fn name(&self) -> &str {
+        "gl-hair"
+    }
+
+    fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput> {
+        let started = std::time::Instant::now();
+        let ctx = GlContext::headless()?;
+        let context_seconds = started.elapsed().as_secs_f64();
+        let strands = HairStrands {
+            points: job.strands.points.clone(),
+            colours: job.strands.colours.clone(),
+            strand_starts: job.strands.strand_starts.clone(),
+        };
+        let mut pass = HairPass::new(&ctx)?;
+        pass.blend = job.blend;
+        let out = pass.render(&HairInput {
+            camera: job.camera,
+            width: job.background.width,
+            height: job.background.height,
+            strands: &strands,
+            background: Some(job.background),
+        })?;
+        let t = out.timings;
+        Ok(CompositeOutput {
+            image: out.image,
+            timings: vec![
+                ("gl context", context_seconds),
+                ("sort", t.sort_seconds),
+                ("upload", t.upload_seconds),
+                ("draw", t.draw_seconds),
+                ("readback", t.readback_seconds),
+            ],
+            segments: t.segments,
+        })
     }
 }
