@@ -23,6 +23,9 @@ pub enum Suite {
     /// Hair growth: the standard groom (50,000 strands × 16 segments) with a Lua force
     /// field and with a constant force.
     Hair,
+    /// The standard hair frame: the standard groom on the CC0 head at 512², one light,
+    /// full hair lighting, a 6 × 512² shadow cube, the ray-traced head, the GL blend pass.
+    Frame,
     /// Everything.
     All,
 }
@@ -59,9 +62,86 @@ pub fn run(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> R
         rays(args, registry.clone(), base.clone())?;
     }
     if matches!(args.suite, Suite::Hair | Suite::All) {
-        hair(args, registry, base)?;
+        hair(args, registry.clone(), base.clone())?;
+    }
+    if matches!(args.suite, Suite::Frame | Suite::All) {
+        frame(args, registry, base)?;
     }
     Ok(())
+}
+
+/// The standard hair frame, as a script; `HEAD` is replaced by the head mesh's path.
+const FRAME: &str = r#"
+local a, b, c, p = 0.79, 0.97, 1.03, 1.6075
+local area = 4 * math.pi * (((a*b)^p + (a*c)^p + (b*c)^p) / 3) ^ (1 / p)
+local skin = gr.material({0.85, 0.64, 0.52}, {0.15, 0.12, 0.10}, 12)
+root = gr.node('root')
+head = gr.mesh('head', 'HEAD')
+head:set_material(skin)
+root:add_child(head)
+hair = gr.hair('hair', {centre = {0, 7.55, 0.60}, radii = {a, b, c}, density = 50000 / area * 1.04,
+                        segments = 16, length = 1.2, force = {0, -9, -1.5}, seed = 11})
+root:add_child(hair)
+bench_stats = hair:stats()
+gr.render(root, 'frame.png', 512, 512, {0, 7.3, 8}, {0, -0.05, -1}, {0, 1, 0}, 30, {0.3, 0.3, 0.3},
+          {gr.light({4, 11, 9}, {0.9, 0.88, 0.85}, {1, 0, 0})})
+"#;
+
+fn frame(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> Result<(), String> {
+    let head = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/assets/head/head.obj");
+    if !head.is_file() {
+        return Err(format!("the frame benchmark needs {}", head.display()));
+    }
+    let runs = args.runs.max(1);
+    let work = std::env::temp_dir().join(format!("grsh-bench-frame-{}", std::process::id()));
+    std::fs::create_dir_all(&work).map_err(|e| format!("{}: {e}", work.display()))?;
+    let script = work.join("frame.lua");
+    std::fs::write(&script, FRAME.replace("HEAD", &head.display().to_string())).map_err(|e| e.to_string())?;
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    println!("\nthe standard hair frame (512², 1 light, 6 x 512² shadow cube), best and median of {runs} runs (load average {})", load_average());
+    let result = (|| -> Result<(), String> {
+        let mut wall = Vec::new();
+        for _ in 0..runs {
+            let t = Instant::now();
+            let status = Command::new(&exe)
+                .current_dir(&work)
+                .arg("--quiet")
+                .arg(&script)
+                .status()
+                .map_err(|e| format!("cannot run {}: {e}", exe.display()))?;
+            wall.push(t.elapsed().as_secs_f64());
+            if !status.success() {
+                return Err(format!("the frame script failed ({status})"));
+            }
+        }
+        wall.sort_by(f64::total_cmp);
+        // In-process, for the stages.
+        let session = Session::new(registry.clone(), SessionOptions { quiet: true, ..base.clone() })
+            .map_err(|e| e.to_string())?;
+        let cwd = std::env::current_dir().map_err(|e| e.to_string())?;
+        std::env::set_current_dir(&work).map_err(|e| e.to_string())?;
+        let outcome = session.run_file(&script, &[]);
+        std::env::set_current_dir(cwd).map_err(|e| e.to_string())?;
+        let outcome = outcome.map_err(|e| e.to_string())?;
+        let stats: mlua::Table = session.lua().globals().get("bench_stats").map_err(|e| e.to_string())?;
+        let strands: f64 = stats.get("strands").unwrap_or(f64::NAN);
+        let segments: f64 = stats.get("segments").unwrap_or(f64::NAN);
+        let grow: f64 = stats.get("seconds").unwrap_or(f64::NAN);
+        let record = outcome.renders.first().ok_or("the frame script rendered nothing")?;
+        println!("script → PNG, whole process: {:.3} s best, {:.3} s median", wall[0], wall[wall.len() / 2]);
+        println!("{strands} strands, {segments} segments; growth {:.1} ms", grow * 1e3);
+        let mut line = Vec::new();
+        for (name, secs) in &record.stages {
+            line.push(format!("{name} {:.1} ms", secs * 1e3));
+        }
+        println!("stages: {}", line.join(", "));
+        if let Some((_, draw)) = record.stages.iter().find(|(n, _)| *n == "draw") {
+            println!("blend pass: {:.2} M segments/s", segments / draw / 1e6);
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&work);
+    result
 }
 
 /// The standard groom, as a script: `FORCE` is replaced by the force parameter.
