@@ -196,13 +196,24 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
     let session = Session::new(registry, options.clone()).map_err(|e| e.to_string())?;
     match session.run_file(script, &cli.args) {
         Ok(outcome) => {
-            if outcome.renders.is_empty() && !options.quiet {
-                match outcome.returned_node {
-                    Some(name) => eprintln!(
-                        "grsh: {} returned node `{name}` and rendered nothing; previewing A3 scripts needs the GL preview renderer, which this build does not have yet",
-                        script.display()
-                    ),
-                    None => eprintln!("grsh: {} made no gr.render call, so no image was written", script.display()),
+            if outcome.renders.is_empty() {
+                match outcome.returned_root {
+                    // An A3 "puppet" script: show it, as a preview named after the script.
+                    Some(root) => {
+                        let stem = script.file_stem().map_or("preview".into(), |s| s.to_string_lossy().into_owned());
+                        let file = PathBuf::from(format!("{stem}.png"));
+                        let (w, h) = options.size_override.unwrap_or((512, 512));
+                        if let Err(e) = session.preview_node(root, &file, w, h) {
+                            return Err(match e {
+                                ScriptError::Lua { message, .. } => message,
+                                other => other.to_string(),
+                            });
+                        }
+                    }
+                    None if !options.quiet => {
+                        eprintln!("grsh: {} made no gr.render call, so no image was written", script.display())
+                    }
+                    None => {}
                 }
             }
             Ok(ExitCode::SUCCESS)

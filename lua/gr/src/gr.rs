@@ -41,7 +41,7 @@ fn state(lua: &Lua) -> mlua::Result<mlua::AppDataRefMut<'_, State>> {
 
 /// The names `gr` provides, for "did you mean" suggestions.
 const BUILTINS: &[&str] =
-    &["node", "joint", "sphere", "cube", "nh_sphere", "nh_box", "mesh", "material", "light", "render"];
+    &["node", "joint", "sphere", "cube", "nh_sphere", "nh_box", "mesh", "material", "light", "render", "preview"];
 
 pub fn register(lua: &Lua) -> mlua::Result<()> {
     let gr = lua.create_table()?;
@@ -123,6 +123,10 @@ pub fn register(lua: &Lua) -> mlua::Result<()> {
         })?,
     )?;
     gr.set("render", lua.create_function(|lua, a: MultiValue| render(lua, "gr.render", a, None))?)?;
+    gr.set(
+        "preview",
+        lua.create_function(|lua, a: MultiValue| render_with(lua, "gr.preview", a, None, Some(PREVIEW_RENDERER)))?,
+    )?;
 
     // One constructor per primitive factory that plugins registered.
     let factories: Vec<Arc<dyn PrimitiveFactory>> = state(lua)?.registry.primitive_factories().cloned().collect();
@@ -396,6 +400,20 @@ fn node_arg(a: &Args<'_>, i: usize) -> mlua::Result<NodeId> {
 /// `gr.render(root, file, w, h, eye, view, up, fov, ambient, lights)`; `node:render`
 /// passes its node as `root`.
 fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::Result<()> {
+    render_with(lua, fname, a, root, None)
+}
+
+/// The renderer of previews: the GL plugin's rasteriser.
+const PREVIEW_RENDERER: &str = "gl-preview";
+
+/// `gr.render` with the named renderer (`None`: the default, the ray tracer).
+fn render_with(
+    lua: &Lua,
+    fname: &str,
+    a: MultiValue,
+    root: Option<NodeId>,
+    renderer: Option<&str>,
+) -> mlua::Result<()> {
     const NAMES: &[&str] = &[
         "root node",
         "file name",
@@ -445,7 +463,8 @@ fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::
         (width, height) = (w, h);
     }
     let fail = |e: grsh_engine::EngineError| located(lua, format!("{fname}: {e}"));
-    let renderer = registry.renderer(None).map_err(fail)?;
+    let renderer = registry.renderer(renderer).map_err(fail)?;
+    let is_preview = renderer.name() == PREVIEW_RENDERER;
     let accelerator = registry.accelerator().map_err(fail)?;
     let job = RenderJob {
         scene: &flat,
@@ -462,7 +481,7 @@ fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::
     let parts = crate::hairpass::split(&flat).map_err(fail)?;
     let compositor = registry.strand_compositor();
     let (image, stats, stages) = match compositor {
-        Some(compositor) if !parts.hair.is_empty() => {
+        Some(compositor) if !parts.hair.is_empty() && !is_preview => {
             let job = RenderJob { scene: &parts.surfaces, ..job };
             let tools = crate::hairpass::Tools {
                 registry: &registry,
@@ -554,6 +573,9 @@ impl UserData for NodeRef {
             push_op(lua, this.0, "node:rotate", TransformOp::Rotate(axis, deg))
         });
         m.add_method("render", |lua, this, a: MultiValue| render(lua, "node:render", a, Some(this.0)));
+        m.add_method("preview", |lua, this, a: MultiValue| {
+            render_with(lua, "node:preview", a, Some(this.0), Some(PREVIEW_RENDERER))
+        });
         m.add_method("name", |lua, this, ()| Ok(state(lua)?.graph.node(this.0).name.clone()));
         m.add_method("write_strands", |lua, this, a: MultiValue| write_strands(lua, this.0, a));
         m.add_method("stats", |lua, this, ()| {

@@ -75,6 +75,8 @@ pub struct RunOutcome {
     /// The name of the node the script returned, if it returned one (A3 "puppet" scripts
     /// return their root instead of rendering).
     pub returned_node: Option<String>,
+    /// The node itself, for [`Session::preview_node`].
+    pub returned_root: Option<grsh_engine::NodeId>,
 }
 
 /// A script failed: the message already names the file and line.
@@ -157,6 +159,7 @@ impl Session {
             if let Ok(node) = u.borrow::<gr::NodeRef>() {
                 let st = self.lua.app_data_ref::<State>();
                 outcome.returned_node = st.map(|s| s.graph.node(node.0).name.clone());
+                outcome.returned_root = Some(node.0);
             }
         }
         if let Some(mut st) = self.lua.app_data_mut::<State>() {
@@ -179,6 +182,75 @@ impl Session {
         arg.set(-1, "grsh")?;
         globals.set("arg", arg)?;
         Ok(())
+    }
+
+    /// Previews the scene below `root` into `file` with the GL preview renderer, from a
+    /// camera that frames its bounds (A3 "puppet" scripts return their root and never
+    /// call `gr.render`): looking down −z from in front, one light above the eye.
+    pub fn preview_node(
+        &self,
+        root: grsh_engine::NodeId,
+        file: &Path,
+        width: u32,
+        height: u32,
+    ) -> Result<(), ScriptError> {
+        let setup = |e: String| ScriptError::Setup(e);
+        let bounds = {
+            let mut st = self.lua.app_data_mut::<State>().ok_or_else(|| setup("no session state".into()))?;
+            let (era, _) = st.era.decide();
+            let flat = st.graph.flatten(root, era.order()).map_err(|e| setup(e.to_string()))?;
+            let mut b = grsh_engine::Aabb::EMPTY;
+            for inst in &flat.instances {
+                let g = flat.prototypes[inst.prototype].geometry().map_err(|e| setup(e.to_string()))?;
+                let gb = g.bounds();
+                if gb.is_empty() {
+                    continue;
+                }
+                for k in 0..8 {
+                    let c = grsh_engine::glam::DVec3::new(
+                        if k & 1 == 0 { gb.min.x } else { gb.max.x } as f64,
+                        if k & 2 == 0 { gb.min.y } else { gb.max.y } as f64,
+                        if k & 4 == 0 { gb.min.z } else { gb.max.z } as f64,
+                    );
+                    b = b.include(inst.world_from_object.transform_point3(c).as_vec3());
+                }
+            }
+            b
+        };
+        let (centre, radius) = if bounds.is_empty() {
+            (grsh_engine::glam::Vec3::ZERO, 1.0)
+        } else {
+            ((bounds.min + bounds.max) * 0.5, ((bounds.max - bounds.min).length() * 0.5).max(1e-3))
+        };
+        let fov = 40.0f32;
+        let distance = radius / (fov.to_radians() * 0.5).sin() * 1.05;
+        let eye = centre + grsh_engine::glam::Vec3::new(0.0, 0.0, distance);
+        let light_pos = eye + grsh_engine::glam::Vec3::new(radius, 2.0 * radius, 0.0);
+        let lua = &self.lua;
+        let run = || -> mlua::Result<()> {
+            let gr: mlua::Table = lua.globals().get("gr")?;
+            let preview: mlua::Function = gr.get("preview")?;
+            let light: mlua::Function = gr.get("light")?;
+            let triple = |v: grsh_engine::glam::Vec3| lua.create_sequence_from([v.x as f64, v.y as f64, v.z as f64]);
+            let l: Value = light.call((
+                triple(light_pos)?,
+                lua.create_sequence_from([0.9, 0.9, 0.9])?,
+                lua.create_sequence_from([1.0, 0.0, 0.0])?,
+            ))?;
+            preview.call::<()>((
+                gr::NodeRef(root),
+                file.display().to_string(),
+                width,
+                height,
+                triple(eye)?,
+                lua.create_sequence_from([0.0, 0.0, -1.0])?,
+                lua.create_sequence_from([0.0, 1.0, 0.0])?,
+                fov,
+                lua.create_sequence_from([0.3, 0.3, 0.3])?,
+                lua.create_sequence_from([l])?,
+            ))
+        };
+        run().map_err(lua_error)
     }
 
     /// The Lua state, for embedding programs that add their own modules.

@@ -1,0 +1,64 @@
+//! The GL preview through the shell: `gr.preview` rasterises the scene with the same
+//! camera arguments as `gr.render` (no back-face culling, so negative scales still
+//! draw), and an A3 script that returns its root node gets a preview instead of nothing.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn gr_preview_draws_spheres_and_negatively_scaled_meshes() {
+    let s = Scratch::new("preview");
+    s.write(
+        "prev.lua",
+        "local green = gr.material({0.2, 0.8, 0.2}, {0, 0, 0}, 0)
+local root = gr.node('root')
+local ball = gr.sphere('ball'); ball:set_material(green); root:add_child(ball)
+-- The unit cube moved to x in [1, 2] and mirrored to x in [-2, -1]: its winding flips.
+local box = gr.cube('box'); box:translate(1, -0.5, -0.5); box:scale(-1, 1, 1); root:add_child(box)
+gr.preview(root, 'prev.png', 128, 96, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.3, 0.3, 0.3},
+           {gr.light({2, 3, 5}, {1, 1, 1}, {1, 0, 0})})
+",
+    );
+    run_ok(s.path(), &["--quiet", "prev.lua"]);
+    let png = Png::read(&s.path().join("prev.png"));
+    assert_eq!((png.width, png.height), (128, 96));
+    // The sphere's centre projects to the image centre and is green.
+    let c = png.pixel(64, 48);
+    assert!(c[1] > c[0] + 60 && c[1] > c[2] + 60, "the sphere should be green at the centre, got {c:?}");
+    // The mirrored box covers x = -1.5 (pixel column 33) at mid height: grey, not sky.
+    let b = png.pixel(33, 48);
+    assert!(b[0].abs_diff(b[2]) < 20 && b[0] > 60, "the mirrored box should be drawn (grey), got {b:?}");
+    // Left of the box there is only background.
+    let sky = png.pixel(2, 48);
+    assert_ne!(sky, b);
+}
+
+#[test]
+fn an_a3_script_returning_its_root_is_previewed() {
+    let s = Scratch::new("a3");
+    s.write(
+        "puppet.lua",
+        "local red = gr.material({0.8, 0.2, 0.2}, {0.1, 0.1, 0.1}, 10)
+local root = gr.node('root')
+local torso = gr.mesh('cube', 'torso')
+torso:scale(1, 1.6, 0.6)
+root:add_child(torso)
+local neck = gr.joint('neck', {-30, 0, 30}, {-60, 0, 60})
+neck:translate(0, 1.1, 0)
+root:add_child(neck)
+local head = gr.mesh('sphere', 'head')
+head:scale(0.45, 0.45, 0.45)
+head:set_material(red)
+neck:add_child(head)
+return root
+",
+    );
+    run_ok(s.path(), &["--quiet", "--size", "200x200", "puppet.lua"]);
+    let png = Png::read(&s.path().join("puppet.png"));
+    assert_eq!((png.width, png.height), (200, 200));
+    // The camera frames the puppet: its torso is in the middle of the image.
+    let mid = png.pixel(100, 120);
+    let corner = png.pixel(2, 2);
+    assert_ne!(mid, corner, "the puppet should fill the middle of the preview");
+}
