@@ -11,5 +11,7 @@ for scene in examples/scenes/*.lua examples/gallery/*.lua; do
   echo "== $scene" >&2
   (cd out && "$root/target/release/grsh" --samples 4 "$root/$scene")
 done
+echo "== examples/face.lua --headless" >&2
+(cd out && "$root/target/release/grsh" "$root/examples/face.lua" --headless)
 echo "demo: images are in $root/out/" >&2
 ls -1 out/*.png >&2

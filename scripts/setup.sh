@@ -14,7 +14,7 @@ log() { printf 'setup: %s\n' "$*" >&2; }
 
 need_pkgs=()
 have_pkg() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok installed'; }
-for p in gcc g++ make pkg-config python3 python3-pip ca-certificates libegl1 libgl1-mesa-dri; do
+for p in gcc g++ make pkg-config python3 python3-pip ca-certificates libegl1 libegl-mesa0 libgl1-mesa-dri; do
   have_pkg "$p" || need_pkgs+=("$p")
 done
 # python3-pip may be provided by a pyenv/venv Python instead of Debian's package.
