@@ -33,6 +33,24 @@ impl PointLight {
     }
 }
 
+/// The background every renderer shows where a ray hits nothing: a vertical sky gradient
+/// over the world-space elevation of the ray, so it is not constant (the course asks for
+/// that) and stays put when the camera turns. `dir.y ≥ 0`: horizon (0.78, 0.84, 0.92) to
+/// zenith (0.16, 0.27, 0.52) by `sqrt(y)`; below: horizon to ground (0.32, 0.30, 0.30) by
+/// `sqrt(−y)`. (The GL preview's sky shader evaluates the same formula.)
+#[inline]
+pub fn sky(direction: Vec3) -> Vec3 {
+    let horizon = Vec3::new(0.78, 0.84, 0.92);
+    let zenith = Vec3::new(0.16, 0.27, 0.52);
+    let ground = Vec3::new(0.32, 0.30, 0.30);
+    let y = direction.normalize_or_zero().y;
+    if y >= 0.0 {
+        horizon.lerp(zenith, y.sqrt())
+    } else {
+        horizon.lerp(ground, (-y).sqrt().min(1.0))
+    }
+}
+
 /// The hair lighting model's two coefficients at a strand point (the seed's
 /// `HairLightModel`, after LeBlanc et al. 1991): a fibre has no normal, so the brightest
 /// of the planes containing the tangent is taken.

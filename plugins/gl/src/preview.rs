@@ -18,21 +18,10 @@ use crate::projection::{Projection, DEFAULT_NEAR};
 pub const SPHERE_SLICES: u32 = 32;
 pub const SPHERE_STACKS: u32 = 16;
 
-/// The ray tracer's background (a copy of `grsh_raytracer::background`, which this crate
-/// may not import): a vertical sky gradient over the world-space elevation of the ray.
-/// `dir.y ≥ 0`: horizon (0.78, 0.84, 0.92) to zenith (0.16, 0.27, 0.52) by `sqrt(y)`;
-/// below: horizon to ground (0.32, 0.30, 0.30) by `sqrt(−y)`. The preview's sky shader
-/// evaluates the same formula per pixel.
+/// The background the ray tracer shows ([`grsh_engine::lighting::sky`]); the preview's
+/// sky shader evaluates the same formula per pixel.
 pub fn background(direction: Vec3) -> Vec3 {
-    let horizon = Vec3::new(0.78, 0.84, 0.92);
-    let zenith = Vec3::new(0.16, 0.27, 0.52);
-    let ground = Vec3::new(0.32, 0.30, 0.30);
-    let y = direction.normalize_or_zero().y;
-    if y >= 0.0 {
-        horizon.lerp(zenith, y.sqrt())
-    } else {
-        horizon.lerp(ground, (-y).sqrt().min(1.0))
-    }
+    grsh_engine::lighting::sky(direction)
 }
 
 const SKY_FS: &str = r#"#version 450 core

@@ -48,19 +48,10 @@ pub struct RayTracer;
 /// Tiles are square so that neighbouring rays stay coherent for the accelerator.
 const TILE: u32 = 32;
 
-/// The background: a vertical sky gradient over the world-space elevation of the ray,
-/// so it is not constant (the course asks for that) and stays put when the camera turns.
+/// The background where a ray hits nothing: the engine's sky gradient.
 #[inline]
 pub fn background(direction: Vec3) -> Vec3 {
-    let horizon = Vec3::new(0.78, 0.84, 0.92);
-    let zenith = Vec3::new(0.16, 0.27, 0.52);
-    let ground = Vec3::new(0.32, 0.30, 0.30);
-    let y = direction.normalize_or_zero().y;
-    if y >= 0.0 {
-        horizon.lerp(zenith, y.sqrt())
-    } else {
-        horizon.lerp(ground, (-y).sqrt().min(1.0))
-    }
+    grsh_engine::lighting::sky(direction)
 }
 
 /// What lighting a hit on hair needs: each segment's strand and first point, in the
