@@ -87,12 +87,16 @@ struct RenderFlags {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Measure end-to-end render times, BVH build times and rays per second.
+    /// Print the project's speed figures: rays, hair growth, the hair frame.
     ///
-    /// Renders CS488's nonhier.lua (1 sample per pixel) and macho-cows.lua (4 samples)
-    /// at 512x512 and prints, per scene: the whole process's wall time from start to PNG
-    /// written, the acceleration structure's build time, and primary and shadow rays per
-    /// second per thread (with shading).
+    /// `rays`: CS488's nonhier.lua (1 sample per pixel) and macho-cows.lua (4 samples) at
+    /// 512x512 — the whole process's wall time from start to PNG written, the
+    /// acceleration structure's build time, primary and shadow rays per second per thread
+    /// (with shading). `hair`: the standard groom (50,000 strands x 16 segments) grown
+    /// with a Lua force field and with a constant force — time from script to strands,
+    /// strands/s, segments/s, share of time inside Lua. `frame`: the standard hair frame
+    /// on the CC0 head at 512x512 — whole process and each stage (shadow cube, ray
+    /// tracing, hair lighting, sort, draw, ...).
     Bench(bench::BenchArgs),
 }
 
