@@ -146,13 +146,78 @@ pub trait ShadowProviderFactory: Send + Sync {
 }
 
 /// Strands ready to draw: world-space polylines with a lit colour and an alpha at every
-/// point.
-#[derive(Clone, Debug, Default)]
+/// point, in the layout of [`CurveSet`] (flat arrays, one start index per strand).
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct LitStrands {
+    /// Points of all strands, concatenated, in world space.
     pub points: Vec<Vec3>,
+    /// Colour and alpha at each point (`colours.len() == points.len()`), linear.
     pub colours: Vec<[f32; 4]>,
     /// Index into `points` where each strand starts; strand `i` ends where `i + 1` starts.
     pub strand_starts: Vec<u32>,
+}
+
+impl LitStrands {
+    pub fn new() -> LitStrands {
+        LitStrands::default()
+    }
+
+    /// Appends one strand; `colours` has one entry per point.
+    pub fn push_strand(&mut self, points: &[Vec3], colours: &[[f32; 4]]) {
+        assert_eq!(points.len(), colours.len(), "one colour per point");
+        self.strand_starts.push(self.points.len() as u32);
+        self.points.extend_from_slice(points);
+        self.colours.extend_from_slice(colours);
+    }
+
+    /// Appends one strand of a single colour.
+    pub fn push_strand_uniform(&mut self, points: &[Vec3], colour: [f32; 4]) {
+        self.strand_starts.push(self.points.len() as u32);
+        self.points.extend_from_slice(points);
+        self.colours.extend(std::iter::repeat_n(colour, points.len()));
+    }
+
+    pub fn strand_count(&self) -> usize {
+        self.strand_starts.len()
+    }
+
+    /// The range of `points` strand `i` covers.
+    pub fn strand_range(&self, i: usize) -> std::ops::Range<usize> {
+        let start = self.strand_starts[i] as usize;
+        let end = self.strand_starts.get(i + 1).map_or(self.points.len(), |&e| e as usize);
+        start..end
+    }
+
+    pub fn segment_count(&self) -> usize {
+        (0..self.strand_count()).map(|i| self.strand_range(i).len().saturating_sub(1)).sum()
+    }
+
+    /// Checks that the arrays agree and every point is finite; says what is wrong.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if self.colours.len() != self.points.len() {
+            return Err(format!("{} colours for {} points (one per point)", self.colours.len(), self.points.len()));
+        }
+        if self.points.len() >= u32::MAX as usize {
+            return Err(format!("{} points is more than 2^32 - 1", self.points.len()));
+        }
+        if let Some(&first) = self.strand_starts.first() {
+            if first != 0 {
+                return Err(format!("the first strand starts at point {first}, not 0"));
+            }
+        }
+        if let Some(i) = self.strand_starts.windows(2).position(|w| w[1] < w[0]) {
+            return Err(format!("strand {} starts before strand {i}", i + 1));
+        }
+        if let Some(&last) = self.strand_starts.last() {
+            if last as usize > self.points.len() {
+                return Err(format!("the last strand starts at point {last}, past the {} points", self.points.len()));
+            }
+        }
+        if let Some(i) = self.points.iter().position(|p| !p.is_finite()) {
+            return Err(format!("point {i} is not finite: {:?}", self.points[i]));
+        }
+        Ok(())
+    }
 }
 
 /// What a [`StrandCompositor`] draws: lit strands over a rendered image, seen by the

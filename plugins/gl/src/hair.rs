@@ -17,100 +17,25 @@ use rayon::prelude::*;
 use crate::context::{backend_error, Buffers, Framebuffer, GlContext, Program, Texture};
 use crate::projection::{Projection, DEFAULT_NEAR};
 
-/// Strands as polylines in world space, with an already-lit RGBA colour per point; the
-/// layout of [`grsh_engine::CurveSet`] (flat arrays, one start index per strand).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct HairStrands {
-    /// Points of all strands, concatenated, in world space.
-    pub points: Vec<Vec3>,
-    /// Colour and alpha at each point (`colours.len() == points.len()`), linear.
-    pub colours: Vec<[f32; 4]>,
-    /// Index into `points` where each strand starts; strand `i` ends where `i + 1` starts.
-    pub strand_starts: Vec<u32>,
+/// The hair pass draws the engine's lit strands as they are (no copy).
+pub use grsh_engine::LitStrands as HairStrands;
+
+/// Checks strands before they reach the GL.
+fn validate(strands: &HairStrands) -> Result<()> {
+    strands.check().map_err(|m| backend_error(format!("hair strands: {m}")))
 }
 
-impl HairStrands {
-    pub fn new() -> HairStrands {
-        HairStrands::default()
-    }
-
-    /// Appends one strand; `colours` has one entry per point.
-    pub fn push_strand(&mut self, points: &[Vec3], colours: &[[f32; 4]]) {
-        assert_eq!(points.len(), colours.len(), "one colour per point");
-        self.strand_starts.push(self.points.len() as u32);
-        self.points.extend_from_slice(points);
-        self.colours.extend_from_slice(colours);
-    }
-
-    /// Appends one strand of a single colour.
-    pub fn push_strand_uniform(&mut self, points: &[Vec3], colour: [f32; 4]) {
-        self.strand_starts.push(self.points.len() as u32);
-        self.points.extend_from_slice(points);
-        self.colours.extend(std::iter::repeat_n(colour, points.len()));
-    }
-
-    pub fn strand_count(&self) -> usize {
-        self.strand_starts.len()
-    }
-
-    /// The range of `points` strand `i` covers.
-    pub fn strand_range(&self, i: usize) -> std::ops::Range<usize> {
-        let start = self.strand_starts[i] as usize;
-        let end = self.strand_starts.get(i + 1).map_or(self.points.len(), |&e| e as usize);
-        start..end
-    }
-
-    pub fn segment_count(&self) -> usize {
-        (0..self.strand_count()).map(|i| self.strand_range(i).len().saturating_sub(1)).sum()
-    }
-
-    /// Checks the arrays agree and every point is finite.
-    pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| backend_error(format!("hair strands: {m}"));
-        if self.colours.len() != self.points.len() {
-            return Err(bad(format!(
-                "{} colours for {} points (one per point)",
-                self.colours.len(),
-                self.points.len()
-            )));
+/// Whether point `p` starts a segment (is followed by another point of its strand), as a
+/// per-point table.
+fn segment_starts(strands: &HairStrands) -> Vec<bool> {
+    let mut starts = vec![false; strands.points.len()];
+    for i in 0..strands.strand_count() {
+        let r = strands.strand_range(i);
+        if r.len() >= 2 {
+            starts[r.start..r.end - 1].fill(true);
         }
-        if self.points.len() >= u32::MAX as usize {
-            return Err(bad(format!("{} points is more than 2^32 - 1", self.points.len())));
-        }
-        if let Some(&first) = self.strand_starts.first() {
-            if first != 0 {
-                return Err(bad(format!("the first strand starts at point {first}, not 0")));
-            }
-        }
-        if let Some(i) = self.strand_starts.windows(2).position(|w| w[1] < w[0]) {
-            return Err(bad(format!("strand {} starts before strand {i}", i + 1)));
-        }
-        if let Some(&last) = self.strand_starts.last() {
-            if last as usize > self.points.len() {
-                return Err(bad(format!(
-                    "the last strand starts at point {last}, past the {} points",
-                    self.points.len()
-                )));
-            }
-        }
-        if let Some(i) = self.points.par_iter().position_first(|p| !p.is_finite()) {
-            return Err(bad(format!("point {i} is not finite: {:?}", self.points[i])));
-        }
-        Ok(())
     }
-
-    /// Whether point `p` starts a segment (is followed by another point of its strand),
-    /// as a per-point table.
-    fn segment_starts(&self) -> Vec<bool> {
-        let mut starts = vec![false; self.points.len()];
-        for i in 0..self.strand_count() {
-            let r = self.strand_range(i);
-            if r.len() >= 2 {
-                starts[r.start..r.end - 1].fill(true);
-            }
-        }
-        starts
-    }
+    starts
 }
 
 /// How the sorted hair reaches the GL.
@@ -502,7 +427,7 @@ fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Ve
 pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Vec<u32> {
     let eye = camera.eye.as_vec3();
     let forward = camera.frame().forward.as_vec3();
-    let starts = strands.segment_starts();
+    let starts = segment_starts(strands);
     let points = &strands.points;
     // (descending-depth key, first point): farther segments get smaller keys.
     let mut keyed: Vec<(u32, u32)> = (0..points.len())
@@ -585,7 +510,7 @@ impl<'c> HairPass<'c> {
     pub fn render(&mut self, input: &HairInput<'_>) -> Result<HairOutput> {
         let (w, h) = (input.width, input.height);
         input.camera.validate().map_err(|e| backend_error(format!("hair pass camera: {e}")))?;
-        input.strands.validate()?;
+        validate(input.strands)?;
         if let Some(bg) = input.background {
             if (bg.width, bg.height) != (w, h) {
                 return Err(backend_error(format!(

@@ -87,18 +87,13 @@ impl StrandCompositor for GlCompositor {
         let started = std::time::Instant::now();
         let ctx = GlContext::headless()?;
         let context_seconds = started.elapsed().as_secs_f64();
-        let strands = HairStrands {
-            points: job.strands.points.clone(),
-            colours: job.strands.colours.clone(),
-            strand_starts: job.strands.strand_starts.clone(),
-        };
         let mut pass = HairPass::new(&ctx)?;
         pass.blend = job.blend;
         let out = pass.render(&HairInput {
             camera: job.camera,
             width: job.background.width,
             height: job.background.height,
-            strands: &strands,
+            strands: job.strands,
             background: Some(job.background),
         })?;
         let t = out.timings;
