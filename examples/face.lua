@@ -11,8 +11,8 @@ local here = (arg and arg[0] or 'face.lua'):match('(.*/)') or './'
 local HEAD = here .. 'assets/head/head.obj'
 
 -- The skull as an ellipsoid, in the head mesh's units (MakeHuman decimetres).
-local CENTRE = {0, 7.55, 0.60}
-local RADII = {0.79, 0.97, 1.03}
+local CENTRE = {0, 7.55, 0.55}
+local RADII = {0.82, 1.00, 1.06}
 
 local everything = {{0, -1000, 0}, {0, 1, 0}}  -- a plane that removes a follicle's strand
 

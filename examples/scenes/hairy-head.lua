@@ -5,8 +5,8 @@
 local skin = gr.material({0.85, 0.64, 0.52}, {0.15, 0.12, 0.10}, 12)
 
 -- The skull, as an ellipsoid in the head mesh's units (MakeHuman decimetres).
-local centre = {0, 7.55, 0.60}
-local radii = {0.79, 0.97, 1.03}
+local centre = {0, 7.55, 0.55}
+local radii = {0.82, 1.00, 1.06}
 
 -- Length: long at the back, shorter towards the face.
 function hair_length(theta, phi, fx, fy, fz)

@@ -3,8 +3,8 @@
 -- gr.hair parameter table (e.g. collision = false, blend = false).
 local M = {}
 
-M.centre = {0, 7.55, 0.60}
-M.radii = {0.79, 0.97, 1.03}
+M.centre = {0, 7.55, 0.55}
+M.radii = {0.82, 1.00, 1.06}
 
 function M.length(theta, phi, fx, fy, fz)
   return 2.1 - 0.9 * math.max(0, fz / 1.03)
