@@ -62,3 +62,25 @@ return root
     let corner = png.pixel(2, 2);
     assert_ne!(mid, corner, "the puppet should fill the middle of the preview");
 }
+
+#[test]
+fn no_usable_egl_is_a_clear_error() {
+    // Point glvnd at no EGL vendor at all: the GL plugin must say what to install, and
+    // grsh must fail cleanly, not crash.
+    let s = Scratch::new("noegl");
+    s.write(
+        "prev.lua",
+        "root = gr.node('root')\nroot:add_child(gr.sphere('s'))\n\
+         gr.preview(root, 'p.png', 16, 16, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.3, 0.3, 0.3}, {})\n",
+    );
+    let out = grsh()
+        .current_dir(s.path())
+        .env("__EGL_VENDOR_LIBRARY_FILENAMES", "/nonexistent/egl.json")
+        .arg("prev.lua")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("prev.lua:3:") && stderr.contains("install libegl1 and libgl1-mesa-dri"), "{stderr}");
+    assert_eq!(s.files(), vec!["prev.lua".to_string()], "no image may be written");
+}
