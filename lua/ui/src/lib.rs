@@ -1,0 +1,721 @@
+//! `grsh-ui`: a small windowed UI for Lua scripts — winit 0.30 + glutin 0.32 (via glutin-winit 0.5)
+//! + egui 0.37 painted with egui_glow.
+//!
+//! A window has, top to bottom: a menu bar, a row of buttons, the scene (an engine
+//! [`grsh_engine::Image`] shown as a texture, filling the rest) and a status line. Dialogs (a colour
+//! picker, a set of sliders) float over the scene. The window repaints only when something happened
+//! (input, a callback changed the model, a resize) — never in a loop, unless `GRSH_UI_FPS` is set.
+//!
+//! # Lua API
+//!
+//! [`register`] puts a `ui` table in the Lua state:
+//!
+//! ```lua
+//! local win = ui.window{ title = 'Face', width = 800, height = 600 }   -- not opened yet
+//! win:menu('File', { {'Save image…', function() win:save('face.png') end},
+//!                    {'Quit',        function() win:quit() end} })
+//! win:button('Hair Lighting', function() win:status('lighting…') end)
+//! win:status('ready')                          -- the status line
+//! win:show(img)                                -- an image (from ui.image, later gr.render)
+//! win:show(function(w, h) return img end)      -- or a render function, called with the scene
+//!                                              -- area's size in pixels whenever that size changes
+//! win:on_drag(function(dx, dy) ... end)        -- button-one drag over the scene, in pixels
+//! win:colour_dialog{ title = 'Colour', colour = {0.4, 0.25, 0.1},
+//!                    on_change = function(r, g, b) ... end }   -- opens (or re-opens) it
+//! win:slider_dialog{ title = 'Length', sliders = { {'length', 0, 2, 1.0}, {'curl', 0, 1, 0} },
+//!                    on_change = function(values) ... end }    -- values = {length=…, curl=…}
+//! win:save('out.png')                          -- writes the shown image, exactly, as PNG
+//! win:quit()                                   -- leaves win:run() after the current callback
+//! win:run()                                    -- opens the window; returns when it closes
+//!
+//! local img = ui.image(w, h, function(x, y) return r, g, b end)   -- linear RGB in [0, 1]
+//! img:width(), img:height(), img:save(path)
+//! ```
+//!
+//! Every callback is a Lua function called on the UI thread (the thread that called `win:run()`),
+//! between frames, with no Rust borrow held: a callback may call any `win:` method. A callback that
+//! raises an error does not end the loop: its message goes to the status line (and stderr).
+//!
+//! Menus, buttons and dialogs may be added before or during `run()`; the window redraws after every
+//! callback. `run()` may be called again after it returns (the event loop is kept per thread and
+//! re-entered with `run_app_on_demand`), but only one window runs at a time.
+//!
+//! # Test hooks (environment)
+//!
+//! - `GRSH_UI_LAYOUT=1`: print `layout <kind> <x> <y> <w> <h> <label>` to stderr (physical pixels,
+//!   window-relative) whenever a widget's rectangle changes, so xdotool can click real widgets.
+//! - `GRSH_UI_FPS=1`: redraw continuously and print `fps <n> frame_ms <cpu ms per frame>` every second.
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::num::NonZeroU32;
+use std::path::Path;
+use std::rc::Rc;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui::{Color32, ColorImage, TextureHandle, TextureOptions};
+use glutin::config::ConfigTemplateBuilder;
+use glutin::context::{ContextApi, ContextAttributesBuilder, NotCurrentGlContext, PossiblyCurrentContext};
+use glutin::display::{GetGlDisplay, GlDisplay};
+use glutin::surface::{GlSurface, Surface, SurfaceAttributesBuilder, SwapInterval, WindowSurface};
+use grsh_engine::Image;
+use mlua::{Function, Lua, Table, UserData, UserDataMethods, Value};
+use raw_window_handle::HasWindowHandle;
+use winit::application::ApplicationHandler;
+use winit::event::WindowEvent;
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::platform::run_on_demand::EventLoopExtRunOnDemand;
+use winit::window::{Window, WindowId};
+
+/// What a callback is given.
+#[derive(Debug, Clone)]
+pub enum Arg {
+    None,
+    Colour([f32; 3]),
+    Values(Vec<(String, f64)>),
+    Drag(f32, f32),
+}
+
+/// A callback: Rust or a wrapped Lua function. An `Err` goes to the status line.
+pub type Callback = Rc<dyn Fn(Arg) -> Result<(), String>>;
+/// Produces the scene image for a size in pixels.
+pub type RenderFn = Rc<dyn Fn(u32, u32) -> Result<Image, String>>;
+
+pub struct Slider {
+    pub label: String,
+    pub min: f64,
+    pub max: f64,
+    pub value: f64,
+}
+
+pub enum DialogKind {
+    Colour(egui::ecolor::Hsva),
+    Sliders(Vec<Slider>),
+}
+
+pub struct Dialog {
+    pub title: String,
+    pub kind: DialogKind,
+    pub on_change: Callback,
+    pub open: bool,
+}
+
+/// Everything the window shows; shared between the Lua userdata and the running loop.
+#[derive(Default)]
+pub struct Model {
+    pub title: String,
+    pub width: u32,
+    pub height: u32,
+    pub menus: Vec<(String, Vec<(String, Callback)>)>,
+    pub buttons: Vec<(String, Callback)>,
+    pub status: String,
+    pub image: Option<Rc<Image>>,
+    /// Bumped whenever `image` changes, so the texture is re-uploaded once.
+    pub image_generation: u64,
+    pub render: Option<RenderFn>,
+    /// Bumped by every `show(render_fn)`, so the function is called again even at the same size.
+    pub render_generation: u64,
+    pub on_drag: Option<Callback>,
+    pub dialogs: Vec<Dialog>,
+    pub quit: bool,
+}
+
+impl Model {
+    pub fn set_image(&mut self, image: Rc<Image>) {
+        self.image = Some(image);
+        self.image_generation += 1;
+    }
+}
+
+/// A window handle; clone freely.
+#[derive(Clone)]
+pub struct UiWindow(pub Rc<RefCell<Model>>);
+
+impl UiWindow {
+    pub fn new(title: &str, width: u32, height: u32) -> UiWindow {
+        UiWindow(Rc::new(RefCell::new(Model {
+            title: title.to_string(),
+            width,
+            height,
+            ..Model::default()
+        })))
+    }
+
+    /// Opens the window and runs until it is closed or a callback quits.
+    pub fn run(&self) -> Result<(), String> {
+        self.0.borrow_mut().quit = false;
+        EVENT_LOOP.with(|cell| {
+            let mut slot = cell.borrow_mut();
+            if slot.is_none() {
+                *slot = Some(EventLoop::new().map_err(|e| format!("cannot open a display: {e}"))?);
+            }
+            let event_loop = slot.as_mut().unwrap();
+            let mut app = App::new(self.clone());
+            event_loop.run_app_on_demand(&mut app).map_err(|e| format!("event loop: {e}"))?;
+            match app.error.take() {
+                Some(e) => Err(e),
+                None => Ok(()),
+            }
+        })
+    }
+}
+
+thread_local! {
+    static EVENT_LOOP: RefCell<Option<EventLoop<()>>> = const { RefCell::new(None) };
+}
+
+/// The scene image as 8-bit RGB, with the same conversion as [`Image::write_png`].
+fn image_to_egui(image: &Image) -> ColorImage {
+    ColorImage::from_rgb([image.width as usize, image.height as usize], &image.to_rgb8())
+}
+
+/// Field order is drop order: GL objects go before the surface, the surface before the context,
+/// and the window last (dropping the X window first gives `GLXBadWindow` at exit).
+struct Gl {
+    painter: egui_glow::Painter,
+    state: egui_winit::State,
+    surface: Surface<WindowSurface>,
+    context: PossiblyCurrentContext,
+    window: Window,
+}
+
+struct App {
+    win: UiWindow,
+    gl: Option<Gl>,
+    texture: Option<(u64, TextureHandle)>,
+    /// Size (pixels) the render function last produced an image for.
+    rendered_size: Option<(u64, u32, u32)>,
+    error: Option<String>,
+    layout: Option<HashMap<String, [i32; 4]>>,
+    fps: Option<(Instant, u32, Duration)>,
+}
+
+impl App {
+    fn new(win: UiWindow) -> App {
+        let env_on = |k: &str| std::env::var_os(k).is_some_and(|v| !v.is_empty() && v != "0");
+        App {
+            win,
+            gl: None,
+            texture: None,
+            rendered_size: None,
+            error: None,
+            layout: env_on("GRSH_UI_LAYOUT").then(HashMap::new),
+            fps: env_on("GRSH_UI_FPS").then(|| (Instant::now(), 0, Duration::ZERO)),
+        }
+    }
+
+    fn create(&mut self, event_loop: &ActiveEventLoop) -> Result<Gl, String> {
+        let (title, width, height) = {
+            let m = self.win.0.borrow();
+            (m.title.clone(), m.width, m.height)
+        };
+        let attrs = Window::default_attributes()
+            .with_title(title)
+            .with_inner_size(winit::dpi::PhysicalSize::new(width.max(1), height.max(1)));
+        let template = ConfigTemplateBuilder::new().with_depth_size(0).with_stencil_size(0);
+        let (window, config) = glutin_winit::DisplayBuilder::new()
+            .with_preference(glutin_winit::ApiPreference::FallbackEgl)
+            .with_window_attributes(Some(attrs.clone()))
+            .build(event_loop, template, |mut configs| configs.next().expect("a GL config"))
+            .map_err(|e| format!("no GL config: {e}"))?;
+        let display = config.display();
+        let window = match window {
+            Some(w) => w,
+            None => glutin_winit::finalize_window(event_loop, attrs, &config).map_err(|e| format!("window: {e}"))?,
+        };
+        let raw = window.window_handle().map_err(|e| format!("window handle: {e}"))?.as_raw();
+        let not_current = unsafe {
+            // SAFETY: `raw` is the live window created above, which outlives the context.
+            display.create_context(&config, &ContextAttributesBuilder::new().build(Some(raw))).or_else(|_| {
+                let gles = ContextAttributesBuilder::new().with_context_api(ContextApi::Gles(None)).build(Some(raw));
+                display.create_context(&config, &gles)
+            })
+        }
+        .map_err(|e| format!("GL context: {e}"))?;
+        let size = window.inner_size();
+        let surface_attrs = SurfaceAttributesBuilder::<WindowSurface>::new().build(
+            raw,
+            NonZeroU32::new(size.width).unwrap_or(NonZeroU32::MIN),
+            NonZeroU32::new(size.height).unwrap_or(NonZeroU32::MIN),
+        );
+        // SAFETY: as above; the surface is dropped with `Gl`, before the window.
+        let surface = unsafe { display.create_window_surface(&config, &surface_attrs) }
+            .map_err(|e| format!("GL surface: {e}"))?;
+        let context = not_current.make_current(&surface).map_err(|e| format!("make current: {e}"))?;
+        // Measuring frame time wants no vsync wait; otherwise wait, it costs nothing when idle.
+        let interval = if self.fps.is_some() { SwapInterval::DontWait } else { SwapInterval::Wait(NonZeroU32::MIN) };
+        let _ = surface.set_swap_interval(&context, interval);
+        // SAFETY: the loader returns pointers of the current context's display.
+        let glow = unsafe { glow::Context::from_loader_function_cstr(|s| display.get_proc_address(s)) };
+        let painter =
+            egui_glow::Painter::new(Arc::new(glow), "", None, true).map_err(|e| format!("egui painter: {e}"))?;
+        let ctx = egui::Context::default();
+        let state = egui_winit::State::new(
+            ctx,
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            Some(painter.max_texture_side()),
+        );
+        Ok(Gl { painter, state, surface, context, window })
+    }
+
+    /// One frame: build the UI, paint it, then run the callbacks it produced.
+    fn redraw(&mut self, event_loop: &ActiveEventLoop) {
+        let t0 = Instant::now();
+        let Some(gl) = self.gl.as_mut() else { return };
+        let mut pending: Vec<(Callback, Arg)> = Vec::new();
+        let mut scene_px: Option<(u32, u32)> = None;
+        let mut rects: Vec<(String, egui::Rect)> = Vec::new();
+        let input = gl.state.take_egui_input(&gl.window);
+        let ctx = gl.state.egui_ctx().clone();
+        let output = {
+            let mut m = self.win.0.borrow_mut();
+            let m = &mut *m;
+            let texture = &mut self.texture;
+            ctx.run_ui(input, |ui| {
+                egui::Panel::top("menu").show(ui, |ui| {
+                    egui::MenuBar::new().ui(ui, |ui| {
+                        for (title, items) in &m.menus {
+                            let r = ui.menu_button(title, |ui| {
+                                for (label, cb) in items {
+                                    let r = ui.button(label);
+                                    rects.push((format!("item {label}"), r.rect));
+                                    if r.clicked() {
+                                        pending.push((cb.clone(), Arg::None));
+                                        ui.close();
+                                    }
+                                }
+                            });
+                            rects.push((format!("menu {title}"), r.response.rect));
+                        }
+                    });
+                });
+                egui::Panel::top("buttons").show(ui, |ui| {
+                    ui.horizontal(|ui| {
+                        for (label, cb) in &m.buttons {
+                            let r = ui.button(label);
+                            rects.push((format!("button {label}"), r.rect));
+                            if r.clicked() {
+                                pending.push((cb.clone(), Arg::None));
+                            }
+                        }
+                    });
+                });
+                egui::Panel::bottom("status").show(ui, |ui| {
+                    ui.label(&m.status);
+                });
+                for d in &mut m.dialogs {
+                    if !d.open {
+                        continue;
+                    }
+                    let mut open = true;
+                    let cb = d.on_change.clone();
+                    egui::Window::new(&d.title).open(&mut open).show(ui.ctx(), |ui| match &mut d.kind {
+                        DialogKind::Colour(hsva) => {
+                            if egui::widgets::color_picker::color_picker_hsva_2d(
+                                ui,
+                                hsva,
+                                egui::widgets::color_picker::Alpha::Opaque,
+                            ) {
+                                pending.push((cb.clone(), Arg::Colour(hsva.to_rgb())));
+                            }
+                        }
+                        DialogKind::Sliders(sliders) => {
+                            let mut changed = false;
+                            for s in sliders.iter_mut() {
+                                changed |= ui
+                                    .add(egui::Slider::new(&mut s.value, s.min..=s.max).text(&s.label))
+                                    .changed();
+                            }
+                            if changed {
+                                let values = sliders.iter().map(|s| (s.label.clone(), s.value)).collect();
+                                pending.push((cb.clone(), Arg::Values(values)));
+                            }
+                        }
+                    });
+                    d.open = open;
+                }
+                egui::CentralPanel::default().show(ui, |ui| {
+                    let avail = ui.available_size();
+                    let ppp = ui.ctx().pixels_per_point();
+                    scene_px = Some(((avail.x * ppp).round().max(1.0) as u32, (avail.y * ppp).round().max(1.0) as u32));
+                    if let Some(image) = &m.image {
+                        if texture.as_ref().is_none_or(|(g, _)| *g != m.image_generation) {
+                            let t = ui.ctx().load_texture("scene", image_to_egui(image), TextureOptions::NEAREST);
+                            *texture = Some((m.image_generation, t));
+                        }
+                    }
+                    let rect = ui.available_rect_before_wrap();
+                    let response = ui.allocate_rect(rect, egui::Sense::drag());
+                    if let Some((_, t)) = texture {
+                        // Aspect-preserving fit, centred.
+                        let ts = t.size_vec2();
+                        let s = (rect.width() / ts.x).min(rect.height() / ts.y);
+                        let r = egui::Rect::from_center_size(rect.center(), ts * s);
+                        ui.painter().image(
+                            t.id(),
+                            r,
+                            egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)),
+                            Color32::WHITE,
+                        );
+                        rects.push(("image scene".into(), r));
+                    }
+                    if response.dragged_by(egui::PointerButton::Primary) {
+                        if let Some(cb) = &m.on_drag {
+                            let d = response.drag_delta() * ppp;
+                            if d != egui::Vec2::ZERO {
+                                pending.push((cb.clone(), Arg::Drag(d.x, d.y)));
+                            }
+                        }
+                    }
+                });
+            })
+        };
+        gl.state.handle_platform_output(&gl.window, output.platform_output);
+        let ppp = output.pixels_per_point;
+        let prims = ctx.tessellate(output.shapes, ppp);
+        let size = gl.window.inner_size();
+        let mut deltas = output.textures_delta;
+        gl.painter.paint_and_update_textures([size.width, size.height], ppp, &prims, &mut deltas);
+        if let Err(e) = gl.surface.swap_buffers(&gl.context) {
+            eprintln!("grsh-ui: swap_buffers: {e}");
+        }
+        let repaint_now = output
+            .viewport_output
+            .get(&egui::ViewportId::ROOT)
+            .is_some_and(|v| v.repaint_delay.is_zero());
+
+        if let Some(seen) = self.layout.as_mut() {
+            for (name, r) in rects {
+                let px = [
+                    (r.min.x * ppp).round() as i32,
+                    (r.min.y * ppp).round() as i32,
+                    (r.width() * ppp).round() as i32,
+                    (r.height() * ppp).round() as i32,
+                ];
+                if seen.get(&name) != Some(&px) {
+                    let (kind, label) = name.split_once(' ').unwrap_or((&name, ""));
+                    eprintln!("layout {kind} {} {} {} {} {label}", px[0], px[1], px[2], px[3]);
+                    seen.insert(name, px);
+                }
+            }
+        }
+
+        // Callbacks run with no borrow of the model held.
+        let mut changed = !pending.is_empty();
+        for (cb, arg) in pending {
+            if let Err(e) = cb(arg) {
+                self.report(e);
+            }
+        }
+        // The render function, when the scene area's size changed.
+        let (render, render_gen) = {
+            let m = self.win.0.borrow();
+            (m.render.clone(), m.render_generation)
+        };
+        if let (Some(render), Some(px)) = (render, scene_px) {
+            if self.rendered_size != Some((render_gen, px.0, px.1)) {
+                self.rendered_size = Some((render_gen, px.0, px.1));
+                match render(px.0, px.1) {
+                    Ok(img) => self.win.0.borrow_mut().set_image(Rc::new(img)),
+                    Err(e) => self.report(e),
+                }
+                changed = true;
+            }
+        }
+        if self.win.0.borrow().quit {
+            event_loop.exit();
+            return;
+        }
+        let Some(gl) = self.gl.as_ref() else { return };
+        if let Some((since, frames, busy)) = self.fps.as_mut() {
+            *frames += 1;
+            *busy += t0.elapsed();
+            let dt = since.elapsed();
+            if dt >= Duration::from_secs(1) {
+                eprintln!(
+                    "fps {:.1} frame_ms {:.2}",
+                    *frames as f64 / dt.as_secs_f64(),
+                    busy.as_secs_f64() * 1000.0 / *frames as f64
+                );
+                *since = Instant::now();
+                *frames = 0;
+                *busy = Duration::ZERO;
+            }
+            changed = true;
+        }
+        if changed || repaint_now {
+            gl.window.request_redraw();
+        } else if let Some(delay) = output.viewport_output.get(&egui::ViewportId::ROOT).map(|v| v.repaint_delay) {
+            // egui asked for a later repaint (tooltips, animations): wake then, otherwise sleep.
+            match Instant::now().checked_add(delay) {
+                Some(t) if delay < Duration::from_secs(3600) => event_loop.set_control_flow(ControlFlow::WaitUntil(t)),
+                _ => event_loop.set_control_flow(ControlFlow::Wait),
+            }
+        }
+    }
+
+    fn report(&self, e: String) {
+        eprintln!("grsh-ui: {e}");
+        let first = e.lines().next().unwrap_or("").trim_start_matches("runtime error: ");
+        self.win.0.borrow_mut().status = format!("error: {first}");
+    }
+}
+
+impl ApplicationHandler for App {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.gl.is_some() {
+            return;
+        }
+        match self.create(event_loop) {
+            Ok(gl) => {
+                gl.window.request_redraw();
+                self.gl = Some(gl);
+            }
+            Err(e) => {
+                self.error = Some(e);
+                event_loop.exit();
+            }
+        }
+    }
+
+    fn new_events(&mut self, _event_loop: &ActiveEventLoop, cause: winit::event::StartCause) {
+        if let winit::event::StartCause::ResumeTimeReached { .. } = cause {
+            if let Some(gl) = &self.gl {
+                gl.window.request_redraw();
+            }
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        match &event {
+            WindowEvent::CloseRequested => {
+                event_loop.exit();
+                return;
+            }
+            WindowEvent::RedrawRequested => {
+                self.redraw(event_loop);
+                return;
+            }
+            WindowEvent::Resized(size) => {
+                if let Some(gl) = &self.gl {
+                    gl.surface.resize(
+                        &gl.context,
+                        NonZeroU32::new(size.width).unwrap_or(NonZeroU32::MIN),
+                        NonZeroU32::new(size.height).unwrap_or(NonZeroU32::MIN),
+                    );
+                }
+            }
+            _ => {}
+        }
+        if let Some(gl) = self.gl.as_mut() {
+            let r = gl.state.on_window_event(&gl.window, &event);
+            if r.repaint {
+                gl.window.request_redraw();
+            }
+        }
+    }
+
+    fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
+        self.close();
+    }
+}
+
+impl App {
+    fn close(&mut self) {
+        if let Some(mut gl) = self.gl.take() {
+            self.texture = None;
+            gl.painter.destroy();
+        }
+    }
+}
+
+impl Drop for App {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Lua
+
+/// An engine image held by Lua.
+#[derive(Clone)]
+pub struct LuaImage(pub Rc<Image>);
+
+impl UserData for LuaImage {
+    fn add_methods<M: UserDataMethods<Self>>(methods: &mut M) {
+        methods.add_method("width", |_, this, ()| Ok(this.0.width));
+        methods.add_method("height", |_, this, ()| Ok(this.0.height));
+        methods.add_method("save", |_, this, path: String| {
+            this.0.write_png(Path::new(&path)).map_err(mlua::Error::external)
+        });
+    }
+}
+
+fn lua_callback(lua: &Lua, f: Function) -> Callback {
+    let weak = lua.weak();
+    Rc::new(move |arg| {
+        let r = match arg {
+            Arg::None => f.call::<()>(()),
+            Arg::Colour([r, g, b]) => f.call::<()>((r, g, b)),
+            Arg::Drag(dx, dy) => f.call::<()>((dx, dy)),
+            Arg::Values(values) => {
+                // A fresh table per call; `values` keeps slider order for the Rust side.
+                let Some(lua) = weak.try_upgrade() else { return Ok(()) };
+                lua.create_table().and_then(|t| {
+                    for (k, v) in values {
+                        t.set(k, v)?;
+                    }
+                    f.call::<()>(t)
+                })
+            }
+        };
+        r.map_err(|e| e.to_string())
+    })
+}
+
+fn image_arg(v: &Value) -> mlua::Result<Rc<Image>> {
+    match v {
+        Value::UserData(ud) => Ok(ud.borrow::<LuaImage>()?.0.clone()),
+        _ => Err(mlua::Error::runtime("expected an image (from ui.image)")),
+    }
+}
+
+impl UserData for UiWindow {
+    fn add_methods<M: UserDataMethods<Self>>(methods: &mut M) {
+        methods.add_method("menu", |lua, this, (title, items): (String, Table)| {
+            let mut list = Vec::new();
+            for item in items.sequence_values::<Table>() {
+                let item = item?;
+                let label: String = item.get(1)?;
+                let f: Function = item.get(2)?;
+                list.push((label, lua_callback(lua, f)));
+            }
+            let mut m = this.0.borrow_mut();
+            match m.menus.iter_mut().find(|(t, _)| *t == title) {
+                Some((_, existing)) => existing.extend(list),
+                None => m.menus.push((title, list)),
+            }
+            Ok(())
+        });
+        methods.add_method("button", |lua, this, (label, f): (String, Function)| {
+            this.0.borrow_mut().buttons.push((label, lua_callback(lua, f)));
+            Ok(())
+        });
+        methods.add_method("status", |_, this, text: Option<String>| {
+            let mut m = this.0.borrow_mut();
+            if let Some(t) = text {
+                m.status = t;
+            }
+            Ok(m.status.clone())
+        });
+        methods.add_method("show", |_, this, v: Value| {
+            match &v {
+                Value::Function(f) => {
+                    let f = f.clone();
+                    let render: RenderFn = Rc::new(move |w, h| {
+                        let v: Value = f.call((w, h)).map_err(|e| e.to_string())?;
+                        image_arg(&v).map(|i| (*i).clone()).map_err(|e| e.to_string())
+                    });
+                    let mut m = this.0.borrow_mut();
+                    m.render = Some(render);
+                    m.render_generation += 1;
+                }
+                other => {
+                    let img = image_arg(other)?;
+                    let mut m = this.0.borrow_mut();
+                    m.render = None;
+                    m.set_image(img);
+                }
+            }
+            Ok(())
+        });
+        methods.add_method("on_drag", |lua, this, f: Function| {
+            this.0.borrow_mut().on_drag = Some(lua_callback(lua, f));
+            Ok(())
+        });
+        methods.add_method("colour_dialog", |lua, this, spec: Table| {
+            let title: String = spec.get::<Option<String>>("title")?.unwrap_or_else(|| "Colour".into());
+            let c: Option<Table> = spec.get("colour")?;
+            let rgb = match c {
+                Some(c) => [c.get(1)?, c.get(2)?, c.get(3)?],
+                None => [1.0, 1.0, 1.0],
+            };
+            let f: Function = spec.get("on_change")?;
+            open_dialog(this, title, DialogKind::Colour(egui::ecolor::Hsva::from_rgb(rgb)), lua_callback(lua, f));
+            Ok(())
+        });
+        methods.add_method("slider_dialog", |lua, this, spec: Table| {
+            let title: String = spec.get::<Option<String>>("title")?.unwrap_or_else(|| "Parameters".into());
+            let mut sliders = Vec::new();
+            for s in spec.get::<Table>("sliders")?.sequence_values::<Table>() {
+                let s = s?;
+                let min: f64 = s.get(2)?;
+                let max: f64 = s.get(3)?;
+                let value: Option<f64> = s.get(4)?;
+                sliders.push(Slider { label: s.get(1)?, min, max, value: value.unwrap_or(min) });
+            }
+            let f: Function = spec.get("on_change")?;
+            open_dialog(this, title, DialogKind::Sliders(sliders), lua_callback(lua, f));
+            Ok(())
+        });
+        methods.add_method("save", |_, this, path: String| {
+            let img = this.0.borrow().image.clone();
+            match img {
+                Some(i) => i.write_png(Path::new(&path)).map_err(mlua::Error::external),
+                None => Err(mlua::Error::runtime("the window shows no image yet")),
+            }
+        });
+        methods.add_method("quit", |_, this, ()| {
+            this.0.borrow_mut().quit = true;
+            Ok(())
+        });
+        methods.add_method("run", |_, this, ()| this.run().map_err(mlua::Error::runtime));
+    }
+}
+
+/// Opens a dialog, replacing an existing one with the same title (so the menu item that opens it
+/// can be chosen again after the dialog was closed).
+fn open_dialog(win: &UiWindow, title: String, kind: DialogKind, on_change: Callback) {
+    let mut m = win.0.borrow_mut();
+    m.dialogs.retain(|d| d.title != title);
+    m.dialogs.push(Dialog { title, kind, on_change, open: true });
+}
+
+/// Creates the `ui` table (and sets it as the global `ui`).
+pub fn register(lua: &Lua) -> mlua::Result<Table> {
+    let ui = lua.create_table()?;
+    ui.set(
+        "window",
+        lua.create_function(|_, spec: Option<Table>| {
+            let (mut title, mut width, mut height) = ("grsh".to_string(), 800u32, 600u32);
+            if let Some(s) = spec {
+                title = s.get::<Option<String>>("title")?.unwrap_or(title);
+                width = s.get::<Option<u32>>("width")?.unwrap_or(width);
+                height = s.get::<Option<u32>>("height")?.unwrap_or(height);
+            }
+            Ok(UiWindow::new(&title, width, height))
+        })?,
+    )?;
+    ui.set(
+        "image",
+        lua.create_function(|_, (w, h, f): (u32, u32, Function)| {
+            let mut img = Image::try_new(w, h).map_err(mlua::Error::external)?;
+            for y in 0..h {
+                for x in 0..w {
+                    let (r, g, b): (f32, f32, f32) = f.call((x, y))?;
+                    let i = img.index(x, y);
+                    img.colour[i] = glam::Vec3::new(r, g, b);
+                }
+            }
+            Ok(LuaImage(Rc::new(img)))
+        })?,
+    )?;
+    lua.globals().set("ui", ui.clone())?;
+    Ok(ui)
+}
+
