@@ -134,12 +134,7 @@ pub struct UiWindow(pub Rc<RefCell<Model>>);
 
 impl UiWindow {
     pub fn new(title: &str, width: u32, height: u32) -> UiWindow {
-        UiWindow(Rc::new(RefCell::new(Model {
-            title: title.to_string(),
-            width,
-            height,
-            ..Model::default()
-        })))
+        UiWindow(Rc::new(RefCell::new(Model { title: title.to_string(), width, height, ..Model::default() })))
     }
 
     /// Opens the window and runs until it is closed or a callback quits.
@@ -326,9 +321,8 @@ impl App {
                         DialogKind::Sliders(sliders) => {
                             let mut changed = false;
                             for s in sliders.iter_mut() {
-                                changed |= ui
-                                    .add(egui::Slider::new(&mut s.value, s.min..=s.max).text(&s.label))
-                                    .changed();
+                                changed |=
+                                    ui.add(egui::Slider::new(&mut s.value, s.min..=s.max).text(&s.label)).changed();
                             }
                             if changed {
                                 let values = sliders.iter().map(|s| (s.label.clone(), s.value)).collect();
@@ -383,10 +377,8 @@ impl App {
         if let Err(e) = gl.surface.swap_buffers(&gl.context) {
             eprintln!("grsh-ui: swap_buffers: {e}");
         }
-        let repaint_now = output
-            .viewport_output
-            .get(&egui::ViewportId::ROOT)
-            .is_some_and(|v| v.repaint_delay.is_zero());
+        let repaint_now =
+            output.viewport_output.get(&egui::ViewportId::ROOT).is_some_and(|v| v.repaint_delay.is_zero());
 
         if let Some(seen) = self.layout.as_mut() {
             for (name, r) in rects {
@@ -718,4 +710,3 @@ pub fn register(lua: &Lua) -> mlua::Result<Table> {
     lua.globals().set("ui", ui.clone())?;
     Ok(ui)
 }
-
