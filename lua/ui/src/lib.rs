@@ -40,6 +40,20 @@
 //! callback. `run()` may be called again after it returns (the event loop is kept per thread and
 //! re-entered with `run_app_on_demand`), but only one window runs at a time.
 //!
+//! # Not built yet (the design they should follow)
+//!
+//! - **Long renders off the UI thread.** Lua (mlua without `send`) cannot leave the UI thread, so a
+//!   long render is a Rust job: e.g. `win:render_async(job, on_done)` where `job` is a Rust-side
+//!   render request (a `gr` scene + camera), run on a worker thread that reports
+//!   [`grsh_engine::Progress`] and wakes the loop through an `EventLoopProxy` user event; the status
+//!   line shows progress and a Cancel button, and `on_done(image)` runs on the UI thread. The loop
+//!   already only redraws on events, so a wake-up event is all the worker needs.
+//! - **Arcball**: `win:on_drag` already delivers button-one drags over the scene, in pixels; the
+//!   arcball maths belongs in the script (or a tiny Rust helper) and re-renders at preview density.
+//! - **GL preview in the window**: the `gl` crate's preview could draw straight into this context
+//!   (an `egui_glow` paint callback) instead of through an `Image` texture, if the `gl` pass restores
+//!   the state egui expects (PLATFORM.md).
+//!
 //! # Test hooks (environment)
 //!
 //! - `GRSH_UI_LAYOUT=1`: print `layout <kind> <x> <y> <w> <h> <label>` to stderr (physical pixels,
@@ -308,28 +322,37 @@ impl App {
                     }
                     let mut open = true;
                     let cb = d.on_change.clone();
-                    egui::Window::new(&d.title).open(&mut open).show(ui.ctx(), |ui| match &mut d.kind {
-                        DialogKind::Colour(hsva) => {
-                            if egui::widgets::color_picker::color_picker_hsva_2d(
-                                ui,
-                                hsva,
-                                egui::widgets::color_picker::Alpha::Opaque,
-                            ) {
-                                pending.push((cb.clone(), Arg::Colour(hsva.to_rgb())));
+                    // Dialogs start at the top right of the scene, clear of the menu bar and
+                    // buttons (at the top left they cover both, and their resize margin eats
+                    // clicks on the menu titles).
+                    let screen = ui.ctx().content_rect();
+                    egui::Window::new(&d.title)
+                        .open(&mut open)
+                        .pivot(egui::Align2::RIGHT_TOP)
+                        .default_pos(screen.right_top() + egui::vec2(-12.0, 64.0))
+                        .show(ui.ctx(), |ui| match &mut d.kind {
+                            DialogKind::Colour(hsva) => {
+                                if egui::widgets::color_picker::color_picker_hsva_2d(
+                                    ui,
+                                    hsva,
+                                    egui::widgets::color_picker::Alpha::Opaque,
+                                ) {
+                                    pending.push((cb.clone(), Arg::Colour(hsva.to_rgb())));
+                                }
                             }
-                        }
-                        DialogKind::Sliders(sliders) => {
-                            let mut changed = false;
-                            for s in sliders.iter_mut() {
-                                changed |=
-                                    ui.add(egui::Slider::new(&mut s.value, s.min..=s.max).text(&s.label)).changed();
+                            DialogKind::Sliders(sliders) => {
+                                let mut changed = false;
+                                for s in sliders.iter_mut() {
+                                    let r = ui.add(egui::Slider::new(&mut s.value, s.min..=s.max).text(&s.label));
+                                    rects.push((format!("slider {}", s.label), r.rect));
+                                    changed |= r.changed();
+                                }
+                                if changed {
+                                    let values = sliders.iter().map(|s| (s.label.clone(), s.value)).collect();
+                                    pending.push((cb.clone(), Arg::Values(values)));
+                                }
                             }
-                            if changed {
-                                let values = sliders.iter().map(|s| (s.label.clone(), s.value)).collect();
-                                pending.push((cb.clone(), Arg::Values(values)));
-                            }
-                        }
-                    });
+                        });
                     d.open = open;
                 }
                 egui::CentralPanel::default().show(ui, |ui| {

@@ -74,6 +74,11 @@ fn pixel(shot: &(usize, usize, Vec<u8>), x: i32, y: i32) -> [u8; 3] {
 
 /// The last `layout <kind> x y w h <label>` line for a widget: its centre, window-relative.
 fn centre(lines: &Mutex<Vec<String>>, kind: &str, label: &str) -> Option<(i32, i32)> {
+    rect(lines, kind, label).map(|r| (r.0 + r.2 / 2, r.1 + r.3 / 2))
+}
+
+/// The last `layout <kind> x y w h <label>` line for a widget: x, y, w, h, window-relative.
+fn rect(lines: &Mutex<Vec<String>>, kind: &str, label: &str) -> Option<(i32, i32, i32, i32)> {
     let lines = lines.lock().unwrap();
     lines.iter().rev().find_map(|l| {
         let mut f = l.splitn(7, ' ');
@@ -81,7 +86,7 @@ fn centre(lines: &Mutex<Vec<String>>, kind: &str, label: &str) -> Option<(i32, i
             return None;
         }
         let n: Vec<i32> = (0..4).map(|_| f.next().and_then(|v| v.parse().ok())).collect::<Option<_>>()?;
-        (f.next() == Some(label)).then(|| (n[0] + n[2] / 2, n[1] + n[3] / 2))
+        (f.next() == Some(label)).then(|| (n[0], n[1], n[2], n[3]))
     })
 }
 
@@ -114,6 +119,8 @@ fn press_a_button_under_xvfb() {
     std::fs::create_dir_all(&dir).unwrap();
     let marker = dir.join("pressed.txt");
     let _ = std::fs::remove_file(&marker);
+    let length_file = dir.join("length.txt");
+    let _ = std::fs::remove_file(&length_file);
     let title = format!("grsh-ui smoke {}", std::process::id());
     let script = dir.join("smoke.lua");
     std::fs::write(
@@ -127,12 +134,19 @@ win:button('Press me', function()
   local f = assert(io.open({marker:?}, 'w')); f:write('pressed'); f:close()
   win:show(solid(1, 0, 0)); win:status('pressed')
 end)
+win:button('Fail', function() error('this callback fails on purpose') end)
+win:menu('Parameters', {{ {{'Length…', function()
+  win:slider_dialog{{ title = 'Length', sliders = {{ {{'length', 0, 2, 1.0}} }}, on_change = function(v)
+    local f = assert(io.open({length:?}, 'w')); f:write(tostring(v.length)); f:close()
+  end }}
+end}} }})
 win:status('ready')
 win:show(solid(0, 0, 1))
 win:run()
 print('bye')
 "#,
-            marker = marker.to_str().unwrap()
+            marker = marker.to_str().unwrap(),
+            length = length_file.to_str().unwrap()
         ),
     )
     .unwrap();
@@ -171,8 +185,10 @@ print('bye')
         let p = pixel(&screenshot(&display), wx + scene.0, wy + scene.1);
         (p[2] > 200 && p[0] < 50).then_some(p)
     });
-    let (bx, by) = (button.0.to_string(), button.1.to_string());
-    xdotool(&display, &["mousemove", "--window", &id, &bx, &by, "click", "1"]);
+    let click = |at: &(i32, i32)| {
+        xdotool(&display, &["mousemove", "--window", &id, &at.0.to_string(), &at.1.to_string(), "click", "1"]);
+    };
+    click(&button);
     wait_for("the button's callback to write its marker", 10, || marker.exists().then_some(()));
     let after = wait_for("the scene to turn red", 10, || {
         let p = pixel(&screenshot(&display), wx + scene.0, wy + scene.1);
@@ -180,10 +196,32 @@ print('bye')
     });
     eprintln!("scene centre before {before:?}, after {after:?}");
 
+    // A callback that raises an error must not end the loop (the rest of the test needs it alive).
+    let fail = wait_for("the Fail button", 5, || centre(&lines, "button", "Fail"));
+    click(&fail);
+    wait_for("the error on stderr", 5, || log().contains("fails on purpose").then_some(()));
+
+    // A slider dialog from a menu: clicking the slider's left end calls on_change with a small value.
+    let params = wait_for("the Parameters menu", 5, || centre(&lines, "menu", "Parameters"));
+    click(&params);
+    let item = wait_for("the Length… item", 10, || centre(&lines, "item", "Length…"));
+    click(&item);
+    wait_for("the length slider", 10, || rect(&lines, "slider", "length"));
+    // A new egui window lays itself out in an invisible first pass, then moves: wait, re-read.
+    std::thread::sleep(Duration::from_millis(400));
+    let slider = rect(&lines, "slider", "length").unwrap();
+    // A slider ignores a press and release that arrive in the same frame: hold the button a moment.
+    let (sx, sy) = ((slider.0 + 3).to_string(), (slider.1 + slider.3 / 2).to_string());
+    xdotool(&display, &["mousemove", "--window", &id, &sx, &sy, "mousedown", "1", "sleep", "0.15", "mouseup", "1"]);
+    let length: f64 = wait_for("on_change to write the length", 10, || {
+        std::fs::read_to_string(&length_file).ok().and_then(|s| s.trim().parse().ok())
+    });
+    assert!(length < 0.3, "clicking the slider's left end gave length {length}");
+
     let file = wait_for("the File menu", 5, || centre(&lines, "menu", "File"));
-    xdotool(&display, &["mousemove", "--window", &id, &file.0.to_string(), &file.1.to_string(), "click", "1"]);
+    click(&file);
     let quit = wait_for("the Quit item", 10, || centre(&lines, "item", "Quit"));
-    xdotool(&display, &["mousemove", "--window", &id, &quit.0.to_string(), &quit.1.to_string(), "click", "1"]);
+    click(&quit);
     let status = wait_for("the demo to exit", 15, || app.0.try_wait().unwrap());
     reader.join().unwrap();
     let mut stdout = String::new();
