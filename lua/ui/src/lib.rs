@@ -28,6 +28,9 @@
 //! win:quit()                                   -- leaves win:run() after the current callback
 //! win:run()                                    -- opens the window; returns when it closes
 //!
+//! ui.has_display()          -- false when DISPLAY is unset (only winit's X11 backend is built;
+//!                           -- Wayland sessions have XWayland's DISPLAY): then render PNGs, as
+//!                           -- win:run() would raise 'cannot open a display: …'
 //! local img = ui.image(w, h, function(x, y) return r, g, b end)   -- linear RGB in [0, 1]
 //! img:width(), img:height(), img:save(path)
 //! ```
@@ -58,7 +61,8 @@
 //!
 //! - `GRSH_UI_LAYOUT=1`: print `layout <kind> <x> <y> <w> <h> <label>` to stderr (physical pixels,
 //!   window-relative) whenever a widget's rectangle changes, so xdotool can click real widgets.
-//! - `GRSH_UI_FPS=1`: redraw continuously and print `fps <n> frame_ms <cpu ms per frame>` every second.
+//! - `GRSH_UI_GL=egl`: create the context through EGL rather than GLX.
+//! - `GRSH_UI_FPS=1`: print the GL API, version and renderer; redraw continuously and print `fps <n> frame_ms <cpu ms per frame>` every second.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -222,9 +226,14 @@ impl App {
         let attrs = Window::default_attributes()
             .with_title(title)
             .with_inner_size(winit::dpi::PhysicalSize::new(width.max(1), height.max(1)));
+        // GLX first, EGL when GLX fails; `GRSH_UI_GL=egl` asks for EGL first.
+        let preference = match std::env::var("GRSH_UI_GL").as_deref() {
+            Ok("egl") => glutin_winit::ApiPreference::PreferEgl,
+            _ => glutin_winit::ApiPreference::FallbackEgl,
+        };
         let template = ConfigTemplateBuilder::new().with_depth_size(0).with_stencil_size(0);
         let (window, config) = glutin_winit::DisplayBuilder::new()
-            .with_preference(glutin_winit::ApiPreference::FallbackEgl)
+            .with_preference(preference)
             .with_window_attributes(Some(attrs.clone()))
             .build(event_loop, template, |mut configs| configs.next().expect("a GL config"))
             .map_err(|e| format!("no GL config: {e}"))?;
@@ -257,6 +266,17 @@ impl App {
         let _ = surface.set_swap_interval(&context, interval);
         // SAFETY: the loader returns pointers of the current context's display.
         let glow = unsafe { glow::Context::from_loader_function_cstr(|s| display.get_proc_address(s)) };
+        if self.fps.is_some() {
+            use glow::HasContext;
+            let api = match &display {
+                glutin::display::Display::Egl(_) => "EGL",
+                glutin::display::Display::Glx(_) => "GLX",
+            };
+            // SAFETY: plain queries on the current context.
+            let (version, renderer) =
+                unsafe { (glow.get_parameter_string(glow::VERSION), glow.get_parameter_string(glow::RENDERER)) };
+            eprintln!("gl {api}: {version} / {renderer}");
+        }
         let painter =
             egui_glow::Painter::new(Arc::new(glow), "", None, true).map_err(|e| format!("egui painter: {e}"))?;
         let ctx = egui::Context::default();
@@ -729,6 +749,10 @@ pub fn register(lua: &Lua) -> mlua::Result<Table> {
             }
             Ok(LuaImage(Rc::new(img)))
         })?,
+    )?;
+    ui.set(
+        "has_display",
+        lua.create_function(|_, ()| Ok(std::env::var_os("DISPLAY").is_some_and(|v| !v.is_empty())))?,
     )?;
     lua.globals().set("ui", ui.clone())?;
     Ok(ui)
