@@ -3,7 +3,8 @@
 # nothing else. Idempotent and quick when everything is already there.
 #
 #   - Debian packages: a C compiler (mlua builds Lua from source), pkg-config, Python 3
-#     with pip (to fetch the Embree wheel), Mesa's EGL/GL (headless OpenGL).
+#     with pip (to fetch the Embree wheel), Mesa's EGL/GL (headless OpenGL), and Xvfb
+#     with xdotool and xwd (the UI's tests drive a real window on a virtual display).
 #   - Embree 4: the system's when pkg-config knows `embree4` (Ubuntu 24.04, Debian
 #     trixie, Homebrew, Arch), else the copy scripts/fetch-embree.sh keeps in a cache.
 #   - Rust: must already be installed (https://rustup.rs); this script says so if not.
@@ -14,7 +15,8 @@ log() { printf 'setup: %s\n' "$*" >&2; }
 
 need_pkgs=()
 have_pkg() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok installed'; }
-for p in gcc g++ make pkg-config python3 python3-pip ca-certificates libegl1 libegl-mesa0 libgl1-mesa-dri; do
+for p in gcc g++ make pkg-config python3 python3-pip ca-certificates libegl1 libegl-mesa0 libgl1-mesa-dri \
+         xvfb xauth libxcursor1 libxi6 libxkbcommon-x11-0 xdotool x11-apps; do
   have_pkg "$p" || need_pkgs+=("$p")
 done
 # python3-pip may be provided by a pyenv/venv Python instead of Debian's package.
