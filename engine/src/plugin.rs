@@ -43,6 +43,22 @@ struct Entry<T: ?Sized> {
     plugin: &'static str,
 }
 
+/// Adds `item` to `list`, or says which plugin already registered that name.
+fn insert<T: ?Sized>(
+    list: &mut Vec<Entry<T>>,
+    item: Arc<T>,
+    name_of: impl Fn(&T) -> String,
+    what: &'static str,
+    plugin: &'static str,
+) -> Result<()> {
+    let name = name_of(&item);
+    if let Some(e) = list.iter().find(|e| name_of(&e.item) == name) {
+        return Err(EngineError::DuplicateName { what, name, by: e.plugin.into() });
+    }
+    list.push(Entry { item, plugin });
+    Ok(())
+}
+
 /// Everything registered by plugins, by kind.
 #[derive(Default)]
 pub struct Registry {
@@ -84,53 +100,28 @@ impl Registry {
     }
 
     pub fn register_primitive(&mut self, factory: impl PrimitiveFactory + 'static) -> Result<()> {
-        let name = factory.type_name().to_string();
-        if let Some(e) = self.primitives.iter().find(|e| e.item.type_name() == name) {
-            return Err(EngineError::DuplicateName { what: "primitive type", name, by: e.plugin.into() });
-        }
         let plugin = self.owner();
-        self.primitives.push(Entry { item: Arc::new(factory), plugin });
-        Ok(())
+        insert(&mut self.primitives, Arc::new(factory), |e| e.type_name().to_string(), "primitive type", plugin)
     }
 
     pub fn register_accelerator(&mut self, accel: impl Accelerator + 'static) -> Result<()> {
-        let name = accel.name().to_string();
-        if let Some(e) = self.accelerators.iter().find(|e| e.item.name() == name) {
-            return Err(EngineError::DuplicateName { what: "accelerator", name, by: e.plugin.into() });
-        }
         let plugin = self.owner();
-        self.accelerators.push(Entry { item: Arc::new(accel), plugin });
-        Ok(())
+        insert(&mut self.accelerators, Arc::new(accel), |e| e.name().to_string(), "accelerator", plugin)
     }
 
     pub fn register_renderer(&mut self, renderer: impl Renderer + 'static) -> Result<()> {
-        let name = renderer.name().to_string();
-        if let Some(e) = self.renderers.iter().find(|e| e.item.name() == name) {
-            return Err(EngineError::DuplicateName { what: "renderer", name, by: e.plugin.into() });
-        }
         let plugin = self.owner();
-        self.renderers.push(Entry { item: Arc::new(renderer), plugin });
-        Ok(())
+        insert(&mut self.renderers, Arc::new(renderer), |e| e.name().to_string(), "renderer", plugin)
     }
 
     pub fn register_collider_factory(&mut self, factory: impl ColliderFactory + 'static) -> Result<()> {
-        let name = factory.name().to_string();
-        if let Some(e) = self.colliders.iter().find(|e| e.item.name() == name) {
-            return Err(EngineError::DuplicateName { what: "collider factory", name, by: e.plugin.into() });
-        }
         let plugin = self.owner();
-        self.colliders.push(Entry { item: Arc::new(factory), plugin });
-        Ok(())
+        insert(&mut self.colliders, Arc::new(factory), |e| e.name().to_string(), "collider factory", plugin)
     }
 
     pub fn register_shadow_provider_factory(&mut self, factory: impl ShadowProviderFactory + 'static) -> Result<()> {
-        let name = factory.name().to_string();
-        if let Some(e) = self.shadows.iter().find(|e| e.item.name() == name) {
-            return Err(EngineError::DuplicateName { what: "shadow provider factory", name, by: e.plugin.into() });
-        }
         let plugin = self.owner();
-        self.shadows.push(Entry { item: Arc::new(factory), plugin });
-        Ok(())
+        insert(&mut self.shadows, Arc::new(factory), |e| e.name().to_string(), "shadow provider factory", plugin)
     }
 
     /// The first registered shadow provider factory, if any.
@@ -139,13 +130,8 @@ impl Registry {
     }
 
     pub fn register_strand_compositor(&mut self, compositor: impl StrandCompositor + 'static) -> Result<()> {
-        let name = compositor.name().to_string();
-        if let Some(e) = self.compositors.iter().find(|e| e.item.name() == name) {
-            return Err(EngineError::DuplicateName { what: "strand compositor", name, by: e.plugin.into() });
-        }
         let plugin = self.owner();
-        self.compositors.push(Entry { item: Arc::new(compositor), plugin });
-        Ok(())
+        insert(&mut self.compositors, Arc::new(compositor), |e| e.name().to_string(), "strand compositor", plugin)
     }
 
     /// The first registered strand compositor, if any.

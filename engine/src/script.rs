@@ -72,11 +72,23 @@ pub trait ScriptFunction {
         returns: Returns,
         out: &mut Vec<f64>,
     ) -> Result<(), (usize, FieldError)> {
-        for (row, a) in args.chunks_exact(arity).enumerate() {
-            self.call(a, returns, out).map_err(|e| (row, e))?;
-        }
-        Ok(())
+        call_each_row(self, args, arity, returns, out)
     }
+}
+
+/// [`ScriptFunction::call_rows`] done one [`ScriptFunction::call`] per row: the default,
+/// and the fallback of implementations whose batched path does not cover a shape.
+pub fn call_each_row<F: ScriptFunction + ?Sized>(
+    f: &F,
+    args: &[f64],
+    arity: usize,
+    returns: Returns,
+    out: &mut Vec<f64>,
+) -> Result<(), (usize, FieldError)> {
+    for (row, a) in args.chunks_exact(arity.max(1)).enumerate() {
+        f.call(a, returns, out).map_err(|e| (row, e))?;
+    }
+    Ok(())
 }
 
 /// A shared handle to a script function (`Rc`: script functions stay on their thread).

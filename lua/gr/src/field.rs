@@ -68,10 +68,7 @@ impl ScriptFunction for LuaField {
     ) -> Result<(), (usize, FieldError)> {
         if returns == Returns::Planes || arity == 0 {
             // Lists of planes have no fixed size: take the general path.
-            for (row, a) in args.chunks_exact(arity.max(1)).enumerate() {
-                self.call(a, returns, out).map_err(|e| (row, e))?;
-            }
-            return Ok(());
+            return grsh_engine::script::call_each_row(self, args, arity, returns, out);
         }
         let rows = args.len() / arity;
         out.reserve(rows * if returns == Returns::Vector { 3 } else { 1 });
