@@ -198,6 +198,8 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         return Err("no script given. Usage: grsh [OPTIONS] SCRIPT [ARGS]... (see grsh --help)".into());
     };
     let session = Session::new(registry, options.clone()).map_err(|e| e.to_string())?;
+    // The window module, for scripts that build their own demos (examples/face.lua).
+    grsh_ui::register(session.lua()).map_err(|e| format!("cannot set up the ui module: {e}"))?;
     match session.run_file(script, &cli.args) {
         Ok(outcome) => {
             if outcome.renders.is_empty() {

@@ -1,7 +1,8 @@
 //! The dependency rule, checked from `cargo metadata`: the engine depends on no other
 //! crate of the workspace (and on no FFI, Lua or GL crate); every plugin, and the example
 //! third-party plugin, depends on the engine alone; the Lua layer depends on the engine
-//! alone. Only the shell (the root package) wires plugins together.
+//! alone, and the window module (lua/ui) on the engine and the gr module. Only the shell
+//! (the root package) wires plugins together.
 
 use std::collections::BTreeSet;
 use std::process::Command;
@@ -47,6 +48,18 @@ fn plugins_depend_only_on_the_engine() {
             assert!(internal.contains("grsh-engine"), "{name} should build on grsh-engine");
             if !dir.starts_with("lua/") {
                 plugins += 1;
+            }
+        } else if dir.starts_with("lua/ui/") {
+            // The window module builds on the gr module's frames and images.
+            assert!(
+                internal.iter().all(|d| *d == "grsh-engine" || *d == "grsh-gr"),
+                "{name} ({dir}) may depend on grsh-engine and grsh-gr alone among workspace crates, but uses {internal:?}"
+            );
+            for forbidden in ["grsh-embree", "grsh-gl", "grsh-raytracer", "grsh-hair"] {
+                assert!(
+                    !internal.contains(forbidden),
+                    "{name} must reach plugins through the registry, not {forbidden}"
+                );
             }
         }
     }

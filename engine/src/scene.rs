@@ -34,6 +34,9 @@ pub enum TransformOp {
     Scale(DVec3),
     /// Right-hand rule rotation about an axis, in degrees.
     Rotate(Axis, f64),
+    /// Right-hand rule rotation about any axis (not necessarily unit length), in degrees:
+    /// what an arcball produces.
+    RotateAbout(DVec3, f64),
 }
 
 impl TransformOp {
@@ -49,6 +52,7 @@ impl TransformOp {
                     Axis::Z => DMat4::from_rotation_z(r),
                 }
             }
+            TransformOp::RotateAbout(axis, deg) => DMat4::from_axis_angle(axis.normalize(), deg.to_radians()),
         }
     }
 }
@@ -157,6 +161,7 @@ impl SceneGraph {
         let finite = match op {
             TransformOp::Translate(v) | TransformOp::Scale(v) => v.is_finite(),
             TransformOp::Rotate(_, d) => d.is_finite(),
+            TransformOp::RotateAbout(a, d) => a.is_finite() && d.is_finite() && a.length_squared() > 0.0,
         };
         if !finite {
             return Err(EngineError::InvalidScene(format!(
@@ -166,6 +171,12 @@ impl SceneGraph {
         }
         self.node_mut(id).ops.push(op);
         Ok(())
+    }
+
+    /// Forgets a node's recorded transform calls, so it is the identity again (an
+    /// interactive script sets a turntable or arcball rotation afresh every frame).
+    pub fn reset_transform(&mut self, id: NodeId) {
+        self.node_mut(id).ops.clear();
     }
 
     /// Adds `child` below `parent`. Adding the same child twice is allowed (it is drawn

@@ -257,11 +257,15 @@ pub struct RenderOptions {
     pub samples_per_pixel: u32,
     /// Whether to trace shadow rays (off only for quick previews and benchmarks).
     pub shadows: bool,
+    /// The fraction of each hair's strands that interactive previews draw, in (0, 1]:
+    /// every ⌈1/density⌉-th strand (the seed's reduced-density frames while the user
+    /// turns the head). 1, the default, draws them all; full renders ignore it.
+    pub hair_density: f32,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions { samples_per_pixel: 1, shadows: true }
+        RenderOptions { samples_per_pixel: 1, shadows: true, hair_density: 1.0 }
     }
 }
 

@@ -117,4 +117,15 @@ impl Png {
         let i = 3 * (y as usize * self.width as usize + x as usize);
         [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
     }
+
+    /// Writes 8-bit RGB pixels as a PNG (for looking at what a test saw).
+    pub fn write(path: &Path, width: u32, height: u32, rgb: &[u8]) {
+        let f = std::fs::File::create(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), width, height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.write_header().unwrap().write_image_data(rgb).unwrap();
+    }
 }
+
+pub mod x11;

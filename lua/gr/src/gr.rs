@@ -9,16 +9,17 @@ use grsh_engine::glam::{DVec3, Vec3};
 use grsh_engine::primitives::{MeshPrimitive, SpherePrimitive};
 use grsh_engine::scene::Axis;
 use grsh_engine::{
-    Camera, Material, NodeId, NodeKind, ParamArg, ParamKind, ParamSet, ParamValue, PointLight, Primitive,
-    PrimitiveFactory, RenderContext, RenderJob, RenderOptions, Returns, TransformOp,
+    Camera, CurveSet, FlatScene, Geometry, Material, NodeId, NodeKind, ParamArg, ParamKind, ParamSet, ParamValue,
+    PointLight, Primitive, PrimitiveFactory, Registry, Returns, TransformOp,
 };
 use mlua::{Lua, MetaMethod, MultiValue, Table, UserData, UserDataMethods, Value};
 
 use crate::args::{as_number, caller_location, describe, located, triple, Args};
 use crate::era::Era;
 use crate::field::{planes_constant, LuaField};
+use crate::frame::{render_flat, Frame, FrameMode, LuaFrame, View};
 use crate::progress::TerminalProgress;
-use crate::session::{RenderRecord, State};
+use crate::session::{RenderRecord, SessionOptions, State};
 
 /// A node of the session's scene graph, as Lua sees it.
 #[derive(Clone, Copy, Debug)]
@@ -40,8 +41,20 @@ fn state(lua: &Lua) -> mlua::Result<mlua::AppDataRefMut<'_, State>> {
 }
 
 /// The names `gr` provides, for "did you mean" suggestions.
-const BUILTINS: &[&str] =
-    &["node", "joint", "sphere", "cube", "nh_sphere", "nh_box", "mesh", "material", "light", "render", "preview"];
+const BUILTINS: &[&str] = &[
+    "node",
+    "joint",
+    "sphere",
+    "cube",
+    "nh_sphere",
+    "nh_box",
+    "mesh",
+    "material",
+    "light",
+    "render",
+    "preview",
+    "frame",
+];
 
 pub fn register(lua: &Lua) -> mlua::Result<()> {
     let gr = lua.create_table()?;
@@ -125,8 +138,9 @@ pub fn register(lua: &Lua) -> mlua::Result<()> {
     gr.set("render", lua.create_function(|lua, a: MultiValue| render(lua, "gr.render", a, None))?)?;
     gr.set(
         "preview",
-        lua.create_function(|lua, a: MultiValue| render_with(lua, "gr.preview", a, None, Some(PREVIEW_RENDERER)))?,
+        lua.create_function(|lua, a: MultiValue| render_with(lua, "gr.preview", a, None, FrameMode::Preview))?,
     )?;
+    gr.set("frame", lua.create_function(frame)?)?;
 
     // One constructor per primitive factory that plugins registered.
     let factories: Vec<Arc<dyn PrimitiveFactory>> = state(lua)?.registry.primitive_factories().cloned().collect();
@@ -400,20 +414,41 @@ fn node_arg(a: &Args<'_>, i: usize) -> mlua::Result<NodeId> {
 /// `gr.render(root, file, w, h, eye, view, up, fov, ambient, lights)`; `node:render`
 /// passes its node as `root`.
 fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::Result<()> {
-    render_with(lua, fname, a, root, None)
+    render_with(lua, fname, a, root, FrameMode::RayTrace)
 }
 
-/// The renderer of previews: the GL plugin's rasteriser.
-const PREVIEW_RENDERER: &str = "gl-preview";
+/// The camera and lights of `gr.render`'s arguments from index `o` on:
+/// eye, view, up, fov, ambient, lights.
+fn view_args(lua: &Lua, fname: &str, a: &Args<'_>, o: usize) -> mlua::Result<(Camera, Vec3, Vec<PointLight>)> {
+    let camera =
+        Camera { eye: a.triple(o)?, view: a.triple(o + 1)?, up: a.triple(o + 2)?, fov_y_degrees: a.number(o + 3)? };
+    camera.validate().map_err(|m| located(lua, format!("{fname}: {m}")))?;
+    let ambient = a.triple(o + 4)?.as_vec3();
+    let Value::Table(lt) = a.value(o + 5) else { return Err(a.bad(o + 5, "a table of lights")) };
+    let mut lights = Vec::new();
+    for i in 1..=lt.raw_len() {
+        match lt.raw_get::<Value>(i)? {
+            Value::UserData(u) if u.is::<LuaLight>() => lights.push(u.borrow::<LuaLight>()?.0),
+            other => return Err(a.bad(o + 5, &format!("a table of lights (entry {i} is {})", describe(&other)))),
+        }
+    }
+    Ok((camera, ambient, lights))
+}
 
-/// `gr.render` with the named renderer (`None`: the default, the ray tracer).
-fn render_with(
-    lua: &Lua,
-    fname: &str,
-    a: MultiValue,
-    root: Option<NodeId>,
-    renderer: Option<&str>,
-) -> mlua::Result<()> {
+/// The scene below `root`, flattened in the session's era, with what rendering needs.
+fn snapshot(lua: &Lua, fname: &str, root: NodeId) -> mlua::Result<(FlatScene, Arc<Registry>, SessionOptions)> {
+    let loc = caller_location(lua);
+    let mut st = state(lua)?;
+    let (era, warning) = st.era.decide();
+    if let Some(w) = warning {
+        eprintln!("grsh: warning: {loc}: {w}");
+    }
+    let flat = st.graph.flatten(root, era.order()).map_err(|e| located(lua, format!("{fname}: {e}")))?;
+    Ok((flat, st.registry.clone(), st.options.clone()))
+}
+
+/// `gr.render` (ray traced) or `gr.preview` (rasterised), to a PNG file.
+fn render_with(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>, mode: FrameMode) -> mlua::Result<()> {
     const NAMES: &[&str] = &[
         "root node",
         "file name",
@@ -435,76 +470,21 @@ fn render_with(
     };
     let file = a.string(o)?;
     let (mut width, mut height) = (a.count(o + 1)?, a.count(o + 2)?);
-    let camera =
-        Camera { eye: a.triple(o + 3)?, view: a.triple(o + 4)?, up: a.triple(o + 5)?, fov_y_degrees: a.number(o + 6)? };
-    camera.validate().map_err(|m| located(lua, format!("{fname}: {m}")))?;
-    let ambient = a.triple(o + 7)?.as_vec3();
-    let Value::Table(lt) = a.value(o + 8) else { return Err(a.bad(o + 8, "a table of lights")) };
-    let mut lights = Vec::new();
-    for i in 1..=lt.raw_len() {
-        match lt.raw_get::<Value>(i)? {
-            Value::UserData(u) if u.is::<LuaLight>() => lights.push(u.borrow::<LuaLight>()?.0),
-            other => return Err(a.bad(o + 8, &format!("a table of lights (entry {i} is {})", describe(&other)))),
-        }
-    }
+    let (camera, ambient, lights) = view_args(lua, fname, &a, o + 3)?;
 
     let started = Instant::now();
-    let loc = caller_location(lua);
-    let (flat, registry, options) = {
-        let mut st = state(lua)?;
-        let (era, warning) = st.era.decide();
-        if let Some(w) = warning {
-            eprintln!("grsh: warning: {loc}: {w}");
-        }
-        let flat = st.graph.flatten(root, era.order()).map_err(|e| located(lua, format!("{fname}: {e}")))?;
-        (flat, st.registry.clone(), st.options.clone())
-    };
+    let (flat, registry, options) = snapshot(lua, fname, root)?;
     if let Some((w, h)) = options.size_override {
         (width, height) = (w, h);
     }
     let fail = |e: grsh_engine::EngineError| located(lua, format!("{fname}: {e}"));
-    let renderer = registry.renderer(renderer).map_err(fail)?;
-    let is_preview = renderer.name() == PREVIEW_RENDERER;
-    let accelerator = registry.accelerator().map_err(fail)?;
-    let job = RenderJob {
-        scene: &flat,
-        camera,
-        width,
-        height,
-        ambient,
-        lights: &lights,
-        options: RenderOptions { samples_per_pixel: options.samples_per_pixel, shadows: options.shadows },
-    };
     let progress = TerminalProgress::new(options.quiet, file.clone());
-    // Hair goes through the seed's pixel-blending pass when a strand compositor is
-    // registered; otherwise the ray tracer draws it as curves.
-    let parts = crate::hairpass::split(&flat).map_err(fail)?;
-    let compositor = registry.strand_compositor();
-    let (image, stats, stages) = match compositor {
-        Some(compositor) if !parts.hair.is_empty() && !is_preview => {
-            let job = RenderJob { scene: &parts.surfaces, ..job };
-            let tools = crate::hairpass::Tools {
-                registry: &registry,
-                renderer: renderer.as_ref(),
-                accelerator: accelerator.as_ref(),
-                compositor: compositor.as_ref(),
-                progress: &progress,
-                quality: options.hair_quality,
-                shadow_resolution: options.shadow_resolution,
-            };
-            let frame = crate::hairpass::render_with_hair(&job, &parts, &tools).map_err(fail)?;
-            (frame.image, frame.stats, frame.stages)
-        }
-        _ => {
-            let ctx = RenderContext { accelerator: accelerator.as_ref(), shadow_providers: &[], progress: &progress };
-            let out = renderer.render(&job, &ctx).map_err(fail)?;
-            (out.image, out.stats, Vec::new())
-        }
-    };
+    let view = View { camera, ambient, lights: &lights };
+    let out = render_flat(&registry, &flat, &view, width, height, &options, mode, 1.0, &progress).map_err(fail)?;
     let path = Path::new(&file);
     let write_start = Instant::now();
-    image.write_png(path).map_err(fail)?;
-    let mut stages = stages;
+    out.image.write_png(path).map_err(fail)?;
+    let mut stages = out.stages;
     stages.push(("png", write_start.elapsed().as_secs_f64()));
     let seconds = started.elapsed().as_secs_f64();
     if !options.quiet {
@@ -520,7 +500,142 @@ fn render_with(
         let list: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {:.1} ms", s * 1e3)).collect();
         eprintln!("grsh: {file}: {}", list.join(", "));
     }
+    let stats = out.stats;
     state(lua)?.renders.push(RenderRecord { file: path.to_path_buf(), width, height, stats, seconds, stages });
+    Ok(())
+}
+
+/// `gr.frame(root, eye, view, up, fov, ambient, lights [, {mode = 'preview'|'hair'|'raytrace',
+/// density = 0.125}])`: a snapshot of the scene below `root` to render later, at any size
+/// (`frame:render(w, h)`, or a window's `win:show(frame)` on its render thread).
+fn frame(lua: &Lua, a: MultiValue) -> mlua::Result<LuaFrame> {
+    const FNAME: &str = "gr.frame";
+    let a = Args::between(
+        lua,
+        FNAME,
+        &[
+            "root node",
+            "eye {x, y, z}",
+            "view {x, y, z}",
+            "up {x, y, z}",
+            "fov (degrees)",
+            "ambient {r, g, b}",
+            "lights {light, ...}",
+            "options {mode = ..., density = ...}",
+        ],
+        7,
+        a,
+    )?;
+    let root = node_arg(&a, 0)?;
+    let (camera, ambient, lights) = view_args(lua, FNAME, &a, 1)?;
+    let (mut mode, mut density) = (FrameMode::RayTrace, DEFAULT_PREVIEW_DENSITY);
+    match a.value(7) {
+        Value::Nil => {}
+        Value::Table(t) => {
+            for pair in t.pairs::<Value, Value>() {
+                let (k, v) = pair?;
+                let key = match &k {
+                    Value::String(s) => s.to_string_lossy(),
+                    other => return Err(a.bad(7, &format!("a table with string keys (found key {})", describe(other)))),
+                };
+                match (key.as_str(), &v) {
+                    ("mode", Value::String(m)) => {
+                        mode = FrameMode::parse(&m.to_string_lossy()).ok_or_else(|| {
+                            a.bad(7, &format!("mode 'preview', 'hair' or 'raytrace' (got '{}')", m.to_string_lossy()))
+                        })?
+                    }
+                    ("density", v) => match as_number(v) {
+                        Some(d) if d > 0.0 && d <= 1.0 => density = d as f32,
+                        _ => return Err(a.bad(7, &format!("density in (0, 1] (got {})", describe(v)))),
+                    },
+                    (k, v) => {
+                        return Err(a.bad(
+                            7,
+                            &format!(
+                                "options mode (a string) and density (a number); `{k}` = {} is neither",
+                                describe(v)
+                            ),
+                        ))
+                    }
+                }
+            }
+        }
+        other => return Err(a.bad(7, &format!("an options table (got {})", describe(other)))),
+    }
+    let (flat, registry, options) = snapshot(lua, FNAME, root)?;
+    Ok(LuaFrame(Arc::new(Frame { registry, flat, camera, ambient, lights, options, mode, hair_density: density })))
+}
+
+/// What fraction of the strands interaction frames draw unless a frame says otherwise:
+/// an eighth of the standard groom (~86k segments) keeps an llvmpipe frame near 30 ms.
+pub const DEFAULT_PREVIEW_DENSITY: f32 = 0.125;
+
+/// A curve primitive with every strand's colour replaced (`node:set_colour`), keeping the
+/// strands themselves and the original's statistics.
+/// It copies what it keeps of the original, so recolouring again drops the last copy.
+struct Recoloured {
+    type_name: String,
+    statistics: Vec<(&'static str, f64)>,
+    curves: Arc<CurveSet>,
+}
+
+impl Primitive for Recoloured {
+    fn type_name(&self) -> &str {
+        &self.type_name
+    }
+    fn geometry(&self) -> grsh_engine::Result<Geometry> {
+        Ok(Geometry::Curves(self.curves.clone()))
+    }
+    fn statistics(&self) -> Vec<(&'static str, f64)> {
+        self.statistics.clone()
+    }
+}
+
+/// `node:set_colour({r, g, b} [, alpha])` on a hair (curves) node.
+fn set_colour(lua: &Lua, id: NodeId, a: MultiValue) -> mlua::Result<()> {
+    let a = Args::between(lua, "node:set_colour", &["colour {r, g, b}", "alpha"], 1, a)?;
+    let c = a.triple(0)?;
+    if c.min_element() < 0.0 {
+        return Err(a.bad(0, "three non-negative numbers"));
+    }
+    let alpha = match a.value(1) {
+        Value::Nil => None,
+        _ => {
+            let v = a.number(1)?;
+            if !(0.0..=1.0).contains(&v) {
+                return Err(a.bad(1, "a number in [0, 1]"));
+            }
+            Some(v as f32)
+        }
+    };
+    let mut st = state(lua)?;
+    let node = st.graph.node(id);
+    let name = node.name.clone();
+    let NodeKind::Geometry { primitive, .. } = &node.kind else {
+        return Err(located(lua, format!("node:set_colour: `{name}` is not a geometry node")));
+    };
+    let inner = primitive.clone();
+    let Geometry::Curves(curves) = inner.geometry().map_err(|e| located(lua, format!("node:set_colour: {e}")))? else {
+        return Err(located(
+            lua,
+            format!(
+                "node:set_colour: `{name}` is a {}, not hair: only curve primitives have strand colours",
+                inner.type_name()
+            ),
+        ));
+    };
+    let mut recoloured = (*curves).clone();
+    for rgba in &mut recoloured.strand_colours {
+        *rgba = [c.x as f32, c.y as f32, c.z as f32, alpha.unwrap_or(rgba[3])];
+    }
+    let new: Arc<dyn Primitive> = Arc::new(Recoloured {
+        type_name: inner.type_name().to_string(),
+        statistics: inner.statistics(),
+        curves: Arc::new(recoloured),
+    });
+    if let NodeKind::Geometry { primitive, .. } = &mut st.graph.node_mut(id).kind {
+        *primitive = new;
+    }
     Ok(())
 }
 
@@ -562,19 +677,37 @@ impl UserData for NodeRef {
             push_op(lua, this.0, "node:scale", TransformOp::Scale(v))
         });
         m.add_method("rotate", |lua, this, a: MultiValue| {
-            let a = Args::exact(lua, "node:rotate", &["axis ('x', 'y' or 'z')", "angle (degrees)"], a)?;
-            let axis = match a.string(0)?.to_ascii_lowercase().as_str() {
-                "x" => Axis::X,
-                "y" => Axis::Y,
-                "z" => Axis::Z,
-                _ => return Err(a.bad(0, "'x', 'y' or 'z'")),
-            };
+            let a = Args::exact(lua, "node:rotate", &["axis ('x', 'y', 'z' or {x, y, z})", "angle (degrees)"], a)?;
             let deg = a.number(1)?;
-            push_op(lua, this.0, "node:rotate", TransformOp::Rotate(axis, deg))
+            let op = match a.value(0) {
+                Value::Table(_) => {
+                    let v = a.triple(0)?;
+                    if v.length_squared() == 0.0 {
+                        return Err(a.bad(0, "a non-zero axis"));
+                    }
+                    TransformOp::RotateAbout(v, deg)
+                }
+                _ => TransformOp::Rotate(
+                    match a.string(0)?.to_ascii_lowercase().as_str() {
+                        "x" => Axis::X,
+                        "y" => Axis::Y,
+                        "z" => Axis::Z,
+                        _ => return Err(a.bad(0, "'x', 'y', 'z' or an axis {x, y, z}")),
+                    },
+                    deg,
+                ),
+            };
+            push_op(lua, this.0, "node:rotate", op)
         });
+        m.add_method("reset_transform", |lua, this, a: MultiValue| {
+            Args::exact(lua, "node:reset_transform", &[], a)?;
+            state(lua)?.graph.reset_transform(this.0);
+            Ok(())
+        });
+        m.add_method("set_colour", |lua, this, a: MultiValue| set_colour(lua, this.0, a));
         m.add_method("render", |lua, this, a: MultiValue| render(lua, "node:render", a, Some(this.0)));
         m.add_method("preview", |lua, this, a: MultiValue| {
-            render_with(lua, "node:preview", a, Some(this.0), Some(PREVIEW_RENDERER))
+            render_with(lua, "node:preview", a, Some(this.0), FrameMode::Preview)
         });
         m.add_method("name", |lua, this, ()| Ok(state(lua)?.graph.node(this.0).name.clone()));
         m.add_method("write_strands", |lua, this, a: MultiValue| write_strands(lua, this.0, a));
@@ -599,7 +732,10 @@ impl UserData for NodeRef {
                 "translate",
                 "scale",
                 "rotate",
+                "reset_transform",
+                "set_colour",
                 "render",
+                "preview",
                 "name",
                 "write_strands",
                 "stats",

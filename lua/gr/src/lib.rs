@@ -12,11 +12,13 @@
 mod args;
 mod era;
 mod field;
+mod frame;
 mod gr;
 mod hairpass;
 mod progress;
 mod session;
 
 pub use era::{Era, EraSetting};
+pub use frame::{Frame, FrameMode, LuaFrame, LuaImage, Rendered};
 pub use hairpass::HairQuality;
 pub use session::{RenderRecord, RunOutcome, ScriptError, Session, SessionOptions};

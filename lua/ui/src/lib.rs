@@ -78,6 +78,7 @@ use glutin::context::{ContextApi, ContextAttributesBuilder, NotCurrentGlContext,
 use glutin::display::{GetGlDisplay, GlDisplay};
 use glutin::surface::{GlSurface, Surface, SurfaceAttributesBuilder, SwapInterval, WindowSurface};
 use grsh_engine::Image;
+use grsh_gr::{Frame, FrameMode, LuaFrame, LuaImage};
 use mlua::{Function, Lua, Table, UserData, UserDataMethods, Value};
 use raw_window_handle::HasWindowHandle;
 use winit::application::ApplicationHandler;
@@ -86,13 +87,30 @@ use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::platform::run_on_demand::EventLoopExtRunOnDemand;
 use winit::window::{Window, WindowId};
 
+pub mod arcball;
+mod worker;
+
+pub use arcball::ArcBall;
+use worker::{JobError, JobProgress, Request, UiEvent, Worker};
+
 /// What a callback is given.
 #[derive(Debug, Clone)]
 pub enum Arg {
     None,
     Colour([f32; 3]),
     Values(Vec<(String, f64)>),
-    Drag(f32, f32),
+    Text(String),
+    /// Pointer motion (dx, dy), the pointer's position (x, y) and the scene's size (w, h),
+    /// all in pixels of the scene area, y down.
+    Drag {
+        dx: f32,
+        dy: f32,
+        x: f32,
+        y: f32,
+        w: f32,
+        h: f32,
+    },
+    Image(Arc<Image>),
 }
 
 /// A callback: Rust or a wrapped Lua function. An `Err` goes to the status line.
@@ -105,11 +123,19 @@ pub struct Slider {
     pub min: f64,
     pub max: f64,
     pub value: f64,
+    /// The value `on_change` last reported: a slider reports once the user lets go.
+    pub reported: f64,
 }
 
 pub enum DialogKind {
     Colour(egui::ecolor::Hsva),
     Sliders(Vec<Slider>),
+    /// A line of text and a button that calls `on_change` with it and closes the dialog.
+    Prompt {
+        label: String,
+        text: String,
+        button: String,
+    },
 }
 
 pub struct Dialog {
@@ -119,28 +145,44 @@ pub struct Dialog {
     pub open: bool,
 }
 
+/// A frame to render off the UI thread at the scene's size, and what to call when shown.
+#[derive(Clone)]
+pub struct FrameRequest {
+    pub frame: Arc<Frame>,
+    pub on_done: Option<Callback>,
+}
+
 /// Everything the window shows; shared between the Lua userdata and the running loop.
 #[derive(Default)]
 pub struct Model {
     pub title: String,
     pub width: u32,
     pub height: u32,
+    /// Print frames per second (and render times) while the user drags over the scene.
+    pub report_fps: bool,
     pub menus: Vec<(String, Vec<(String, Callback)>)>,
     pub buttons: Vec<(String, Callback)>,
     pub status: String,
-    pub image: Option<Rc<Image>>,
+    pub image: Option<Arc<Image>>,
     /// Bumped whenever `image` changes, so the texture is re-uploaded once.
     pub image_generation: u64,
     pub render: Option<RenderFn>,
-    /// Bumped by every `show(render_fn)`, so the function is called again even at the same size.
+    pub frame: Option<FrameRequest>,
+    /// Bumped by every `show(...)`, so the function or frame is rendered again even at the
+    /// same size.
     pub render_generation: u64,
+    /// Bumped by `show(image)` and `show(render_fn)`: frames submitted before it are stale.
+    pub epoch: u64,
     pub on_drag: Option<Callback>,
+    pub on_drag_end: Option<Callback>,
     pub dialogs: Vec<Dialog>,
+    /// Callbacks to run once the next frame is on screen (`win:later`).
+    pub later: Vec<Callback>,
     pub quit: bool,
 }
 
 impl Model {
-    pub fn set_image(&mut self, image: Rc<Image>) {
+    pub fn set_image(&mut self, image: Arc<Image>) {
         self.image = Some(image);
         self.image_generation += 1;
     }
@@ -158,14 +200,21 @@ impl UiWindow {
     /// Opens the window and runs until it is closed or a callback quits.
     pub fn run(&self) -> Result<(), String> {
         self.0.borrow_mut().quit = false;
-        EVENT_LOOP.with(|cell| {
+        LOOP.with(|cell| {
             let mut slot = cell.borrow_mut();
             if slot.is_none() {
-                *slot = Some(EventLoop::new().map_err(|e| format!("cannot open a display: {e}"))?);
+                let event_loop = EventLoop::<UiEvent>::with_user_event()
+                    .build()
+                    .map_err(|e| format!("cannot open a display: {e}"))?;
+                let worker = Worker::start(event_loop.create_proxy())
+                    .map_err(|e| format!("cannot start the render thread: {e}"))?;
+                *slot = Some((event_loop, worker));
             }
-            let event_loop = slot.as_mut().unwrap();
-            let mut app = App::new(self.clone());
-            event_loop.run_app_on_demand(&mut app).map_err(|e| format!("event loop: {e}"))?;
+            let (event_loop, worker) = slot.as_mut().unwrap();
+            let mut app = App::new(self.clone(), worker, event_loop.create_proxy());
+            let r = event_loop.run_app_on_demand(&mut app).map_err(|e| format!("event loop: {e}"));
+            worker.cancel_all();
+            r?;
             match app.error.take() {
                 Some(e) => Err(e),
                 None => Ok(()),
@@ -175,7 +224,9 @@ impl UiWindow {
 }
 
 thread_local! {
-    static EVENT_LOOP: RefCell<Option<EventLoop<()>>> = const { RefCell::new(None) };
+    /// The event loop (winit allows one per process, re-entered by each `run`) and the
+    /// render thread that posts to it.
+    static LOOP: RefCell<Option<(EventLoop<UiEvent>, Worker)>> = const { RefCell::new(None) };
 }
 
 /// The scene image as 8-bit RGB, with the same conversion as [`Image::write_png`].
@@ -193,25 +244,57 @@ struct Gl {
     window: Window,
 }
 
-struct App {
+/// A frame handed to the render thread, as the UI thread remembers it.
+struct Job {
+    mode: FrameMode,
+    epoch: u64,
+    on_done: Option<Callback>,
+}
+
+/// Frames shown during the current drag, for the fps line.
+struct DragMeter {
+    since: Instant,
+    frames: u32,
+    render_seconds: f64,
+}
+
+struct App<'w> {
     win: UiWindow,
+    worker: &'w Worker,
+    proxy: winit::event_loop::EventLoopProxy<UiEvent>,
     gl: Option<Gl>,
     texture: Option<(u64, TextureHandle)>,
-    /// Size (pixels) the render function last produced an image for.
+    /// (generation, width, height) last rendered or submitted.
     rendered_size: Option<(u64, u32, u32)>,
+    jobs: HashMap<u64, Job>,
+    next_id: u64,
+    /// The newest job whose image is on screen: an older one finishing later is not shown.
+    shown_id: u64,
+    dragging: bool,
+    meter: Option<DragMeter>,
     error: Option<String>,
     layout: Option<HashMap<String, [i32; 4]>>,
     fps: Option<(Instant, u32, Duration)>,
 }
 
-impl App {
-    fn new(win: UiWindow) -> App {
+/// A long job shows its progress bar after this long (previews never get one).
+const SHOW_PROGRESS_AFTER: Duration = Duration::from_millis(150);
+
+impl<'w> App<'w> {
+    fn new(win: UiWindow, worker: &'w Worker, proxy: winit::event_loop::EventLoopProxy<UiEvent>) -> App<'w> {
         let env_on = |k: &str| std::env::var_os(k).is_some_and(|v| !v.is_empty() && v != "0");
         App {
             win,
+            worker,
+            proxy,
             gl: None,
             texture: None,
             rendered_size: None,
+            jobs: HashMap::new(),
+            next_id: 0,
+            shown_id: 0,
+            dragging: false,
+            meter: None,
             error: None,
             layout: env_on("GRSH_UI_LAYOUT").then(HashMap::new),
             fps: env_on("GRSH_UI_FPS").then(|| (Instant::now(), 0, Duration::ZERO)),
@@ -291,6 +374,56 @@ impl App {
         Ok(Gl { painter, state, surface, context, window })
     }
 
+    /// Hands the frame to the render thread at `width` × `height`.
+    fn submit(&mut self, req: FrameRequest, width: u32, height: u32) {
+        self.next_id += 1;
+        let id = self.next_id;
+        let progress = Arc::new(JobProgress::new(self.proxy.clone()));
+        let epoch = self.win.0.borrow().epoch;
+        // A waiting request that the new one replaces never runs: forget it.
+        let running = self.worker.running().map(|r| r.id);
+        self.jobs.retain(|&jid, _| Some(jid) == running);
+        self.jobs.insert(id, Job { mode: req.frame.mode, epoch, on_done: req.on_done.clone() });
+        self.worker.submit(Request { id, frame: req.frame, width, height, progress });
+    }
+
+    /// A job came back from the render thread.
+    fn finished(&mut self, id: u64, result: Result<(Image, f64), JobError>) {
+        let Some(job) = self.jobs.remove(&id) else { return };
+        match result {
+            Ok((image, seconds)) => {
+                let image = Arc::new(image);
+                let current = self.win.0.borrow().epoch == job.epoch && id > self.shown_id;
+                if current {
+                    self.shown_id = id;
+                    self.win.0.borrow_mut().set_image(image.clone());
+                    if job.mode == FrameMode::Preview {
+                        if let Some(m) = self.meter.as_mut() {
+                            m.frames += 1;
+                            m.render_seconds += seconds;
+                        }
+                    } else {
+                        self.win.0.borrow_mut().status = format!("{} done in {seconds:.2} s", job.mode.label());
+                    }
+                    if let Some(cb) = job.on_done {
+                        if let Err(e) = cb(Arg::Image(image)) {
+                            self.report(e);
+                        }
+                    }
+                }
+            }
+            Err(JobError::Cancelled) => {
+                if job.mode != FrameMode::Preview {
+                    self.win.0.borrow_mut().status = format!("{} cancelled", job.mode.label());
+                }
+            }
+            Err(JobError::Failed(e)) => self.report(e),
+        }
+        if let Some(gl) = &self.gl {
+            gl.window.request_redraw();
+        }
+    }
+
     /// One frame: build the UI, paint it, then run the callbacks it produced.
     fn redraw(&mut self, event_loop: &ActiveEventLoop) {
         let t0 = Instant::now();
@@ -298,6 +431,17 @@ impl App {
         let mut pending: Vec<(Callback, Arg)> = Vec::new();
         let mut scene_px: Option<(u32, u32)> = None;
         let mut rects: Vec<(String, egui::Rect)> = Vec::new();
+        let mut dragging = false;
+        let mut cancel = false;
+        // The job the status line reports: one on the render thread for a while that is
+        // not a preview.
+        let busy =
+            self.worker.running().filter(|r| r.mode != FrameMode::Preview && r.since.elapsed() >= SHOW_PROGRESS_AFTER);
+        let fps_text = self
+            .meter
+            .as_ref()
+            .filter(|m| m.frames > 0)
+            .map(|m| format!("{:.0} fps", m.frames as f64 / m.since.elapsed().as_secs_f64().max(1e-3)));
         let input = gl.state.take_egui_input(&gl.window);
         let ctx = gl.state.egui_ctx().clone();
         let output = {
@@ -334,48 +478,104 @@ impl App {
                     });
                 });
                 egui::Panel::bottom("status").show(ui, |ui| {
-                    ui.label(&m.status);
+                    ui.horizontal(|ui| {
+                        if let Some(job) = &busy {
+                            let (phase, fraction) = job.progress.snapshot();
+                            let label = if phase.is_empty() { job.mode.label().to_string() } else { phase };
+                            ui.label(format!("{}…", label));
+                            ui.add(egui::ProgressBar::new(fraction).desired_width(160.0).show_percentage());
+                            let r = ui.button("Cancel");
+                            rects.push(("button Cancel".into(), r.rect));
+                            cancel |= r.clicked();
+                        } else {
+                            // One line, cut to fit: a status that grew the panel would
+                            // shrink the scene and re-render it.
+                            let line = m.status.lines().next().unwrap_or("");
+                            let r = ui.add(egui::Label::new(line).truncate());
+                            rects.push((format!("status {line}"), r.rect));
+                        }
+                        if let Some(t) = &fps_text {
+                            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| ui.label(t));
+                        }
+                    });
                 });
                 for d in &mut m.dialogs {
                     if !d.open {
                         continue;
                     }
                     let mut open = true;
+                    let mut close = false;
                     let cb = d.on_change.clone();
                     // Dialogs start at the top right of the scene, clear of the menu bar and
                     // buttons (at the top left they cover both, and their resize margin eats
                     // clicks on the menu titles).
                     let screen = ui.ctx().content_rect();
-                    egui::Window::new(&d.title)
+                    let shown = egui::Window::new(&d.title)
                         .open(&mut open)
                         .pivot(egui::Align2::RIGHT_TOP)
                         .default_pos(screen.right_top() + egui::vec2(-12.0, 64.0))
                         .show(ui.ctx(), |ui| match &mut d.kind {
                             DialogKind::Colour(hsva) => {
-                                if egui::widgets::color_picker::color_picker_hsva_2d(
-                                    ui,
-                                    hsva,
-                                    egui::widgets::color_picker::Alpha::Opaque,
-                                ) {
+                                let r = ui.scope(|ui| {
+                                    ui.spacing_mut().slider_width = 200.0;
+                                    egui::widgets::color_picker::color_picker_hsva_2d(
+                                        ui,
+                                        hsva,
+                                        egui::widgets::color_picker::Alpha::Opaque,
+                                    )
+                                });
+                                // The picker: a saturation-value square over a hue bar, both
+                                // as wide as a slider, at the picker's left and bottom.
+                                let p = r.response.rect;
+                                let bar = ui.spacing().interact_size.y;
+                                let hue = egui::Rect::from_min_max(
+                                    egui::pos2(p.min.x, p.max.y - bar),
+                                    egui::pos2(p.min.x + 200.0, p.max.y),
+                                );
+                                rects.push((format!("picker {}", d.title), p));
+                                rects.push((format!("hue {}", d.title), hue));
+                                if r.inner {
                                     pending.push((cb.clone(), Arg::Colour(hsva.to_rgb())));
                                 }
                             }
                             DialogKind::Sliders(sliders) => {
-                                let mut changed = false;
+                                let mut report = false;
                                 for s in sliders.iter_mut() {
                                     let r = ui.add(egui::Slider::new(&mut s.value, s.min..=s.max).text(&s.label));
                                     rects.push((format!("slider {}", s.label), r.rect));
-                                    changed |= r.changed();
+                                    // Report when the user lets go (or types a value), not on
+                                    // every step of a drag: a change may mean growing hair.
+                                    let held = r.is_pointer_button_down_on() || r.dragged() || r.has_focus();
+                                    report |= !held && s.value != s.reported;
                                 }
-                                if changed {
+                                if report {
+                                    for s in sliders.iter_mut() {
+                                        s.reported = s.value;
+                                    }
                                     let values = sliders.iter().map(|s| (s.label.clone(), s.value)).collect();
                                     pending.push((cb.clone(), Arg::Values(values)));
                                 }
                             }
+                            DialogKind::Prompt { label, text, button } => {
+                                ui.horizontal(|ui| {
+                                    ui.label(label.as_str());
+                                    let r = ui.text_edit_singleline(text);
+                                    rects.push((format!("field {label}"), r.rect));
+                                });
+                                let r = ui.button(button.as_str());
+                                rects.push((format!("button {button}"), r.rect));
+                                if r.clicked() {
+                                    pending.push((cb.clone(), Arg::Text(text.clone())));
+                                    close = true;
+                                }
+                            }
                         });
-                    d.open = open;
+                    if let Some(w) = shown {
+                        rects.push((format!("dialog {}", d.title), w.response.rect));
+                    }
+                    d.open = open && !close;
                 }
-                egui::CentralPanel::default().show(ui, |ui| {
+                egui::CentralPanel::default().frame(egui::Frame::NONE).show(ui, |ui| {
                     let avail = ui.available_size();
                     let ppp = ui.ctx().pixels_per_point();
                     scene_px = Some(((avail.x * ppp).round().max(1.0) as u32, (avail.y * ppp).round().max(1.0) as u32));
@@ -386,9 +586,11 @@ impl App {
                         }
                     }
                     let rect = ui.available_rect_before_wrap();
+                    rects.push(("area scene".into(), rect));
                     let response = ui.allocate_rect(rect, egui::Sense::drag());
                     if let Some((_, t)) = texture {
-                        // Aspect-preserving fit, centred.
+                        // Aspect-preserving fit, centred (1:1 when the image was rendered for
+                        // this size, which is what frames and render functions do).
                         let ts = t.size_vec2();
                         let s = (rect.width() / ts.x).min(rect.height() / ts.y);
                         let r = egui::Rect::from_center_size(rect.center(), ts * s);
@@ -401,11 +603,19 @@ impl App {
                         rects.push(("image scene".into(), r));
                     }
                     if response.dragged_by(egui::PointerButton::Primary) {
-                        if let Some(cb) = &m.on_drag {
+                        dragging = true;
+                        if let (Some(cb), Some(pos)) = (&m.on_drag, response.interact_pointer_pos()) {
                             let d = response.drag_delta() * ppp;
                             if d != egui::Vec2::ZERO {
-                                pending.push((cb.clone(), Arg::Drag(d.x, d.y)));
+                                let p = (pos - rect.min) * ppp;
+                                let (w, h) = (rect.width() * ppp, rect.height() * ppp);
+                                pending.push((cb.clone(), Arg::Drag { dx: d.x, dy: d.y, x: p.x, y: p.y, w, h }));
                             }
+                        }
+                    }
+                    if response.drag_stopped_by(egui::PointerButton::Primary) {
+                        if let Some(cb) = &m.on_drag_end {
+                            pending.push((cb.clone(), Arg::None));
                         }
                     }
                 });
@@ -439,26 +649,50 @@ impl App {
             }
         }
 
+        if cancel {
+            if let Some(job) = &busy {
+                job.progress.cancel();
+            }
+        }
+        self.drag_meter(dragging);
+
         // Callbacks run with no borrow of the model held.
-        let mut changed = !pending.is_empty();
+        let mut changed = !pending.is_empty() || busy.is_some();
         for (cb, arg) in pending {
             if let Err(e) = cb(arg) {
                 self.report(e);
             }
         }
-        // The render function, when the scene area's size changed.
-        let (render, render_gen) = {
+        // Callbacks deferred to after a painted frame (`win:later`).
+        let later = std::mem::take(&mut self.win.0.borrow_mut().later);
+        changed |= !later.is_empty();
+        for cb in later {
+            if let Err(e) = cb(Arg::None) {
+                self.report(e);
+            }
+        }
+        // The render function or frame, when it or the scene area's size changed.
+        let (render, frame, render_gen) = {
             let m = self.win.0.borrow();
-            (m.render.clone(), m.render_generation)
+            (m.render.clone(), m.frame.clone(), m.render_generation)
         };
-        if let (Some(render), Some(px)) = (render, scene_px) {
+        if let Some(px) = scene_px {
             if self.rendered_size != Some((render_gen, px.0, px.1)) {
-                self.rendered_size = Some((render_gen, px.0, px.1));
-                match render(px.0, px.1) {
-                    Ok(img) => self.win.0.borrow_mut().set_image(Rc::new(img)),
-                    Err(e) => self.report(e),
+                if let Some(render) = render {
+                    self.rendered_size = Some((render_gen, px.0, px.1));
+                    match render(px.0, px.1) {
+                        Ok(img) => {
+                            let mut m = self.win.0.borrow_mut();
+                            m.epoch += 1;
+                            m.set_image(Arc::new(img));
+                        }
+                        Err(e) => self.report(e),
+                    }
+                    changed = true;
+                } else if let Some(req) = frame {
+                    self.rendered_size = Some((render_gen, px.0, px.1));
+                    self.submit(req, px.0, px.1);
                 }
-                changed = true;
             }
         }
         if self.win.0.borrow().quit {
@@ -493,6 +727,33 @@ impl App {
         }
     }
 
+    /// Counts preview frames while a drag lasts and, when asked, prints their rate each second.
+    fn drag_meter(&mut self, dragging: bool) {
+        if dragging && !self.dragging {
+            self.meter = Some(DragMeter { since: Instant::now(), frames: 0, render_seconds: 0.0 });
+        }
+        let report = self.win.0.borrow().report_fps;
+        if let Some(m) = self.meter.as_mut() {
+            let dt = m.since.elapsed().as_secs_f64();
+            let ended = !dragging && self.dragging;
+            if report && m.frames > 0 && (dt >= 1.0 || ended) {
+                eprintln!(
+                    "drag: {:.1} fps, {} frames, render {:.1} ms a frame",
+                    m.frames as f64 / dt,
+                    m.frames,
+                    m.render_seconds * 1e3 / m.frames as f64
+                );
+            }
+            if dt >= 1.0 {
+                *m = DragMeter { since: Instant::now(), frames: 0, render_seconds: 0.0 };
+            }
+        }
+        if !dragging && self.dragging {
+            self.meter = None;
+        }
+        self.dragging = dragging;
+    }
+
     fn report(&self, e: String) {
         eprintln!("grsh-ui: {e}");
         let first = e.lines().next().unwrap_or("").trim_start_matches("runtime error: ");
@@ -500,7 +761,7 @@ impl App {
     }
 }
 
-impl ApplicationHandler for App {
+impl ApplicationHandler<UiEvent> for App<'_> {
     fn resumed(&mut self, event_loop: &ActiveEventLoop) {
         if self.gl.is_some() {
             return;
@@ -513,6 +774,17 @@ impl ApplicationHandler for App {
             Err(e) => {
                 self.error = Some(e);
                 event_loop.exit();
+            }
+        }
+    }
+
+    fn user_event(&mut self, _event_loop: &ActiveEventLoop, event: UiEvent) {
+        match event {
+            UiEvent::Done { id, result } => self.finished(id, result),
+            UiEvent::Progress => {
+                if let Some(gl) = &self.gl {
+                    gl.window.request_redraw();
+                }
             }
         }
     }
@@ -559,7 +831,7 @@ impl ApplicationHandler for App {
     }
 }
 
-impl App {
+impl App<'_> {
     fn close(&mut self) {
         if let Some(mut gl) = self.gl.take() {
             self.texture = None;
@@ -568,7 +840,7 @@ impl App {
     }
 }
 
-impl Drop for App {
+impl Drop for App<'_> {
     fn drop(&mut self) {
         self.close();
     }
@@ -577,27 +849,15 @@ impl Drop for App {
 // ---------------------------------------------------------------------------------------------
 // Lua
 
-/// An engine image held by Lua.
-#[derive(Clone)]
-pub struct LuaImage(pub Rc<Image>);
-
-impl UserData for LuaImage {
-    fn add_methods<M: UserDataMethods<Self>>(methods: &mut M) {
-        methods.add_method("width", |_, this, ()| Ok(this.0.width));
-        methods.add_method("height", |_, this, ()| Ok(this.0.height));
-        methods.add_method("save", |_, this, path: String| {
-            this.0.write_png(Path::new(&path)).map_err(mlua::Error::external)
-        });
-    }
-}
-
 fn lua_callback(lua: &Lua, f: Function) -> Callback {
     let weak = lua.weak();
     Rc::new(move |arg| {
         let r = match arg {
             Arg::None => f.call::<()>(()),
             Arg::Colour([r, g, b]) => f.call::<()>((r, g, b)),
-            Arg::Drag(dx, dy) => f.call::<()>((dx, dy)),
+            Arg::Drag { dx, dy, x, y, w, h } => f.call::<()>((dx, dy, x, y, w, h)),
+            Arg::Text(t) => f.call::<()>(t),
+            Arg::Image(image) => f.call::<()>(LuaImage(image)),
             Arg::Values(values) => {
                 // A fresh table per call; `values` keeps slider order for the Rust side.
                 let Some(lua) = weak.try_upgrade() else { return Ok(()) };
@@ -613,10 +873,10 @@ fn lua_callback(lua: &Lua, f: Function) -> Callback {
     })
 }
 
-fn image_arg(v: &Value) -> mlua::Result<Rc<Image>> {
+fn image_arg(v: &Value) -> mlua::Result<Arc<Image>> {
     match v {
-        Value::UserData(ud) => Ok(ud.borrow::<LuaImage>()?.0.clone()),
-        _ => Err(mlua::Error::runtime("expected an image (from ui.image)")),
+        Value::UserData(ud) if ud.is::<LuaImage>() => Ok(ud.borrow::<LuaImage>()?.0.clone()),
+        _ => Err(mlua::Error::runtime("expected an image (from ui.image or frame:render)")),
     }
 }
 
@@ -648,7 +908,8 @@ impl UserData for UiWindow {
             }
             Ok(m.status.clone())
         });
-        methods.add_method("show", |_, this, v: Value| {
+        methods.add_method("show", |lua, this, (v, on_done): (Value, Option<Function>)| {
+            let on_done = on_done.map(|f| lua_callback(lua, f));
             match &v {
                 Value::Function(f) => {
                     let f = f.clone();
@@ -658,19 +919,38 @@ impl UserData for UiWindow {
                     });
                     let mut m = this.0.borrow_mut();
                     m.render = Some(render);
+                    m.frame = None;
+                    m.render_generation += 1;
+                }
+                Value::UserData(ud) if ud.is::<LuaFrame>() => {
+                    let frame = ud.borrow::<LuaFrame>()?.0.clone();
+                    let mut m = this.0.borrow_mut();
+                    m.render = None;
+                    m.frame = Some(FrameRequest { frame, on_done });
                     m.render_generation += 1;
                 }
                 other => {
                     let img = image_arg(other)?;
                     let mut m = this.0.borrow_mut();
                     m.render = None;
+                    m.frame = None;
+                    m.epoch += 1;
                     m.set_image(img);
                 }
             }
             Ok(())
         });
+        methods.add_method("image", |_, this, ()| Ok(this.0.borrow().image.clone().map(LuaImage)));
         methods.add_method("on_drag", |lua, this, f: Function| {
             this.0.borrow_mut().on_drag = Some(lua_callback(lua, f));
+            Ok(())
+        });
+        methods.add_method("on_drag_end", |lua, this, f: Function| {
+            this.0.borrow_mut().on_drag_end = Some(lua_callback(lua, f));
+            Ok(())
+        });
+        methods.add_method("later", |lua, this, f: Function| {
+            this.0.borrow_mut().later.push(lua_callback(lua, f));
             Ok(())
         });
         methods.add_method("colour_dialog", |lua, this, spec: Table| {
@@ -689,20 +969,35 @@ impl UserData for UiWindow {
             let mut sliders = Vec::new();
             for s in spec.get::<Table>("sliders")?.sequence_values::<Table>() {
                 let s = s?;
+                let label: String = s.get(1)?;
                 let min: f64 = s.get(2)?;
                 let max: f64 = s.get(3)?;
-                let value: Option<f64> = s.get(4)?;
-                sliders.push(Slider { label: s.get(1)?, min, max, value: value.unwrap_or(min) });
+                if !(min.is_finite() && max.is_finite() && min < max) {
+                    return Err(mlua::Error::runtime(format!(
+                        "win:slider_dialog: slider `{label}` needs finite min < max, got {min} and {max}"
+                    )));
+                }
+                let value = s.get::<Option<f64>>(4)?.unwrap_or(min).clamp(min, max);
+                sliders.push(Slider { label, min, max, value, reported: value });
             }
             let f: Function = spec.get("on_change")?;
             open_dialog(this, title, DialogKind::Sliders(sliders), lua_callback(lua, f));
             Ok(())
         });
+        methods.add_method("prompt", |lua, this, spec: Table| {
+            let title: String = spec.get::<Option<String>>("title")?.unwrap_or_else(|| "grsh".into());
+            let label: String = spec.get::<Option<String>>("label")?.unwrap_or_default();
+            let text: String = spec.get::<Option<String>>("text")?.unwrap_or_default();
+            let button: String = spec.get::<Option<String>>("button")?.unwrap_or_else(|| "OK".into());
+            let f: Function = spec.get("on_ok")?;
+            open_dialog(this, title, DialogKind::Prompt { label, text, button }, lua_callback(lua, f));
+            Ok(())
+        });
         methods.add_method("save", |_, this, path: String| {
             let img = this.0.borrow().image.clone();
             match img {
-                Some(i) => i.write_png(Path::new(&path)).map_err(mlua::Error::external),
-                None => Err(mlua::Error::runtime("the window shows no image yet")),
+                Some(i) => i.write_png(Path::new(&path)).map_err(|e| mlua::Error::runtime(format!("win:save: {e}"))),
+                None => Err(mlua::Error::runtime("win:save: the window shows no image yet")),
             }
         });
         methods.add_method("quit", |_, this, ()| {
@@ -727,13 +1022,16 @@ pub fn register(lua: &Lua) -> mlua::Result<Table> {
     ui.set(
         "window",
         lua.create_function(|_, spec: Option<Table>| {
-            let (mut title, mut width, mut height) = ("grsh".to_string(), 800u32, 600u32);
+            let (mut title, mut width, mut height, mut fps) = ("grsh".to_string(), 800u32, 600u32, false);
             if let Some(s) = spec {
                 title = s.get::<Option<String>>("title")?.unwrap_or(title);
                 width = s.get::<Option<u32>>("width")?.unwrap_or(width);
                 height = s.get::<Option<u32>>("height")?.unwrap_or(height);
+                fps = s.get::<Option<bool>>("fps")?.unwrap_or(false);
             }
-            Ok(UiWindow::new(&title, width, height))
+            let win = UiWindow::new(&title, width, height);
+            win.0.borrow_mut().report_fps = fps;
+            Ok(win)
         })?,
     )?;
     ui.set(
@@ -747,9 +1045,10 @@ pub fn register(lua: &Lua) -> mlua::Result<Table> {
                     img.colour[i] = glam::Vec3::new(r, g, b);
                 }
             }
-            Ok(LuaImage(Rc::new(img)))
+            Ok(LuaImage(Arc::new(img)))
         })?,
     )?;
+    ui.set("arcball", lua.create_function(|_, spec: Option<Table>| arcball::new_from_lua(spec))?)?;
     ui.set(
         "has_display",
         lua.create_function(|_, ()| Ok(std::env::var_os("DISPLAY").is_some_and(|v| !v.is_empty())))?,

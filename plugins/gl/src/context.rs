@@ -74,6 +74,27 @@ impl Drop for GlContext {
     }
 }
 
+thread_local! {
+    static THREAD_CONTEXT: std::cell::OnceCell<&'static GlContext> = const { std::cell::OnceCell::new() };
+}
+
+/// This thread's shared headless context, made on first use and kept until the process
+/// ends (it is leaked on purpose: GL objects borrow their context, and a context that
+/// lives as long as the thread lets the preview keep programs and uploaded geometry from
+/// one frame to the next — an interactive window renders on one long-lived thread, and
+/// a context costs 2–50 ms to make). At most one per thread that ever renders; a failure
+/// is not cached, so a later call tries again.
+pub fn thread_context() -> Result<&'static GlContext> {
+    THREAD_CONTEXT.with(|cell| {
+        if let Some(ctx) = cell.get() {
+            return Ok(*ctx);
+        }
+        let ctx: &'static GlContext = Box::leak(Box::new(GlContext::headless()?));
+        let _ = cell.set(ctx);
+        Ok(ctx)
+    })
+}
+
 /// Hardware devices first, Mesa's software device (llvmpipe) last; order otherwise kept.
 fn device_rank(d: &Device) -> u8 {
     u8::from(d.extensions().contains("EGL_MESA_device_software"))

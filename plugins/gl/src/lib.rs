@@ -45,14 +45,15 @@
 //! order) is the default. Gathering the sorted segments into a non-indexed vertex list
 //! was slower (45 ms more upload, no faster drawing), and RGBA8 vertex colours saved
 //! nothing. A context takes 30–50 ms to create for the first time in a process (loading
-//! the driver) and 2–9 ms after that; the preview makes one per render.
+//! the driver) and 2–9 ms after that; the preview and the compositor share one per thread
+//! ([`thread_context`]), and the preview keeps its uploads between frames.
 
 mod context;
 pub mod hair;
 pub mod preview;
 pub mod projection;
 
-pub use context::{Framebuffer, GlContext, BACKEND, INSTALL_HINT};
+pub use context::{thread_context, Framebuffer, GlContext, BACKEND, INSTALL_HINT};
 pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings, LineMode};
 pub use preview::PreviewRenderer;
 
@@ -72,9 +73,10 @@ impl Plugin for GlPlugin {
     }
 }
 
-/// The hair pass as an engine [`StrandCompositor`]: a headless context per call (a GL
-/// context lives on one thread, and a call may come from any), the background loaded
-/// into the framebuffer, sorted segments blended over it, the result read back.
+/// The hair pass as an engine [`StrandCompositor`]: on the calling thread's shared
+/// headless context ([`context::thread_context`]; a GL context lives on one thread, and a
+/// call may come from any), the background loaded into the framebuffer, sorted segments
+/// blended over it, the result read back.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct GlCompositor;
 
@@ -85,9 +87,9 @@ impl StrandCompositor for GlCompositor {
 
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput> {
         let started = std::time::Instant::now();
-        let ctx = GlContext::headless()?;
+        let ctx = context::thread_context()?;
         let context_seconds = started.elapsed().as_secs_f64();
-        let mut pass = HairPass::new(&ctx)?;
+        let mut pass = HairPass::new(ctx)?;
         pass.blend = job.blend;
         let out = pass.render(&HairInput {
             camera: job.camera,

@@ -1,7 +1,9 @@
 //! The rasterised preview: a [`Renderer`] that draws a flat scene with OpenGL in a few
 //! milliseconds instead of ray tracing it, as the seed's interactive `face.gr` did.
 
+use std::cell::RefCell;
 use std::collections::HashMap;
+use std::sync::Arc;
 use std::time::Instant;
 
 use grsh_engine::glam::{DMat3, DMat4, Mat3, Vec3};
@@ -140,14 +142,31 @@ impl MeshData {
 }
 
 /// A prototype on the GL.
-enum GpuPrototype<'c> {
-    Mesh { buffers: Buffers<'c>, count: usize },
-    Curves(CurveSet),
+enum GpuPrototype {
+    Mesh {
+        buffers: Buffers<'static>,
+        count: usize,
+    },
+    /// A line drawer holding the curve's points and colours, with the index list of the
+    /// strand stride it was last drawn at.
+    Curves {
+        lines: LineDrawer<'static>,
+        stride: usize,
+        count: usize,
+    },
     Nothing,
 }
 
-struct MeshProgram<'c> {
-    program: Program<'c>,
+/// A prototype's upload, and the geometry it came from: holding the geometry's `Arc`
+/// keeps its address (the cache key) from being reused while the upload is cached.
+struct Cached {
+    _geometry: Geometry,
+    gpu: GpuPrototype,
+    frame: u64,
+}
+
+struct MeshProgram {
+    program: Program<'static>,
     clip_from_object: i32,
     world_from_object: i32,
     normal_to_world: i32,
@@ -156,7 +175,7 @@ struct MeshProgram<'c> {
     light_count: i32,
 }
 
-fn upload_mesh<'c>(ctx: &'c GlContext, data: &MeshData) -> Result<GpuPrototype<'c>> {
+fn upload_mesh(ctx: &'static GlContext, data: &MeshData) -> Result<GpuPrototype> {
     if data.indices.is_empty() {
         return Ok(GpuPrototype::Nothing);
     }
@@ -191,32 +210,73 @@ fn upload_mesh<'c>(ctx: &'c GlContext, data: &MeshData) -> Result<GpuPrototype<'
     Ok(GpuPrototype::Mesh { buffers, count: data.indices.len() })
 }
 
-/// Object-space triangles of a geometry, or curves, or nothing to draw.
-fn describe(geometry: &Geometry) -> std::result::Result<MeshData, Option<CurveSet>> {
+/// Uploads a curve set's points and colours (once per curve set).
+fn upload_curves(ctx: &'static GlContext, curves: &CurveSet) -> Result<GpuPrototype> {
+    let lines = LineDrawer::new(ctx)?;
+    let points: Vec<Vec3> = curves.points.iter().map(|&(p, _)| p).collect();
+    let mut colours = Vec::with_capacity(points.len());
+    for s in 0..curves.strand_count() {
+        let c = curves.strand_colours.get(s).copied().unwrap_or([1.0; 4]);
+        colours.extend(std::iter::repeat_n(c, curves.strand(s).len()));
+    }
+    lines.upload_vertices(&points, &colours)?;
+    Ok(GpuPrototype::Curves { lines, stride: 0, count: 0 })
+}
+
+/// Segment index pairs of every `stride`-th strand.
+fn strand_indices(curves: &CurveSet, stride: usize) -> Vec<u32> {
+    let mut indices = Vec::new();
+    for s in (0..curves.strand_count()).step_by(stride.max(1)) {
+        let start = curves.strand_starts[s] as usize;
+        let n = curves.strand(s).len();
+        for k in start..(start + n).saturating_sub(1) {
+            indices.extend_from_slice(&[k as u32, k as u32 + 1]);
+        }
+    }
+    indices
+}
+
+/// The geometry's address: the key of its cached upload.
+fn geometry_key(g: &Geometry) -> usize {
+    match g {
+        Geometry::Triangles(a) => Arc::as_ptr(a) as *const () as usize,
+        Geometry::Spheres(a) => Arc::as_ptr(a) as *const () as usize,
+        Geometry::Curves(a) => Arc::as_ptr(a) as *const () as usize,
+        Geometry::Custom(a) => Arc::as_ptr(a) as *const () as usize,
+    }
+}
+
+/// Object-space triangles of a geometry, or nothing to draw (curves are uploaded apart).
+fn describe(geometry: &Geometry) -> Option<MeshData> {
     match geometry {
-        Geometry::Triangles(m) => Ok(MeshData::faceted(m)),
+        Geometry::Triangles(m) => Some(MeshData::faceted(m)),
         Geometry::Spheres(s) => {
             let mut data = MeshData::default();
             for &(c, r) in &s.spheres {
                 data.push_sphere(c, r);
             }
-            Ok(data)
+            Some(data)
         }
-        Geometry::Custom(c) => c.tessellate().map(|m| MeshData::faceted(&m)).ok_or(None),
-        Geometry::Curves(c) => Err(Some((**c).clone())),
+        Geometry::Custom(c) => c.tessellate().map(|m| MeshData::faceted(&m)),
+        Geometry::Curves(_) => None,
     }
 }
 
 /// The OpenGL preview renderer (`"gl-preview"`): every instance of the flat scene
 /// rasterised with its world matrix (triangles as given, spheres as 32 × 16 UV spheres,
 /// custom geometry through `tessellate()` and skipped without one, curves as opaque
-/// one-pixel lines in their strand colours), no back-face culling (negative scales flip
-/// winding, as the seed noted), lit by `ambient·kd + Σ lights colour·att(d)·kd·|N·L|`
-/// (two-sided, no specular, no shadows) over the ray tracer's sky.
+/// one-pixel lines in their strand colours — every ⌈1/`hair_density`⌉-th strand, see
+/// [`RenderOptions::hair_density`](grsh_engine::RenderOptions::hair_density)), no
+/// back-face culling (negative scales flip winding, as the seed noted), lit by
+/// `ambient·kd + Σ lights colour·att(d)·kd·|N·L|` (two-sided, no specular, no shadows)
+/// over the ray tracer's sky.
 ///
-/// Each call creates its own headless context on the calling thread (tens of
-/// milliseconds, see [`RenderStats::build_seconds`]), so the renderer is `Send + Sync`
-/// and holds no GL state. One sample per pixel, whatever the job's options ask.
+/// It draws on the calling thread's shared context ([`crate::context::thread_context`])
+/// and keeps, per thread, its programs, the framebuffer and each prototype's upload
+/// (keyed by the geometry's `Arc`, dropped when a frame no longer uses it). So the
+/// renderer is `Send + Sync` and a window that turns a scene re-renders it without
+/// compiling or uploading anything: only the draw and the readback remain. One sample
+/// per pixel, whatever the job's options ask.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PreviewRenderer;
 
@@ -230,175 +290,214 @@ impl Renderer for PreviewRenderer {
         // Fails early, with the engine's message, for sizes no image can have.
         Image::try_new(job.width, job.height)?;
         let build_start = Instant::now();
-        let ctx = GlContext::headless()?;
-        let image = render_on(&ctx, job, rctx, build_start)?;
-        Ok(image)
+        let ctx = crate::context::thread_context()?;
+        STATE.with(|cell| {
+            let mut slot = cell.borrow_mut();
+            if slot.is_none() {
+                *slot = Some(PreviewState::new(ctx)?);
+            }
+            slot.as_mut().expect("set above").render(job, rctx, build_start)
+        })
     }
 }
 
-fn render_on(
-    ctx: &GlContext,
-    job: &RenderJob<'_>,
-    rctx: &RenderContext<'_>,
-    build_start: Instant,
-) -> Result<RenderOutput> {
-    let (w, h) = (job.width, job.height);
-    let fb = Framebuffer::new(ctx, w, h)?;
-    let projection = Projection::new(&job.camera, w, h, DEFAULT_NEAR);
-    let clip_from_world = projection.clip_from_world_f64();
+thread_local! {
+    static STATE: RefCell<Option<PreviewState>> = const { RefCell::new(None) };
+}
 
-    let sky = Program::new(ctx, "sky", FULLSCREEN_VS, SKY_FS)?;
-    let sky_vao = Buffers::new(ctx, 0)?;
-    let program = Program::new(ctx, "preview mesh", MESH_VS, MESH_FS)?;
-    let mesh = MeshProgram {
-        clip_from_object: program.uniform("clip_from_object"),
-        world_from_object: program.uniform("world_from_object"),
-        normal_to_world: program.uniform("normal_to_world"),
-        kd: program.uniform("kd"),
-        ambient: program.uniform("ambient"),
-        light_count: program.uniform("light_count"),
-        program,
-    };
-    let lines = LineDrawer::new(ctx)?;
+/// What the preview keeps on a thread between frames.
+struct PreviewState {
+    ctx: &'static GlContext,
+    sky: Program<'static>,
+    sky_vao: Buffers<'static>,
+    mesh: MeshProgram,
+    light_buffer: Buffers<'static>,
+    framebuffer: Option<Framebuffer<'static>>,
+    cache: HashMap<usize, Cached>,
+    frame: u64,
+}
 
-    // Lights, std430: three vec4 per light.
-    let light_data: Vec<[f32; 4]> = job
-        .lights
-        .iter()
-        .flat_map(|l| {
-            let p = l.position.as_vec3();
-            [
-                [p.x, p.y, p.z, 1.0],
-                [l.colour.x, l.colour.y, l.colour.z, 0.0],
-                [l.falloff[0], l.falloff[1], l.falloff[2], 0.0],
-            ]
+impl PreviewState {
+    fn new(ctx: &'static GlContext) -> Result<PreviewState> {
+        let program = Program::new(ctx, "preview mesh", MESH_VS, MESH_FS)?;
+        Ok(PreviewState {
+            ctx,
+            sky: Program::new(ctx, "sky", FULLSCREEN_VS, SKY_FS)?,
+            sky_vao: Buffers::new(ctx, 0)?,
+            mesh: MeshProgram {
+                clip_from_object: program.uniform("clip_from_object"),
+                world_from_object: program.uniform("world_from_object"),
+                normal_to_world: program.uniform("normal_to_world"),
+                kd: program.uniform("kd"),
+                ambient: program.uniform("ambient"),
+                light_count: program.uniform("light_count"),
+                program,
+            },
+            light_buffer: Buffers::new(ctx, 1)?,
+            framebuffer: None,
+            cache: HashMap::new(),
+            frame: 0,
         })
-        .collect();
-    let light_buffer = Buffers::new(ctx, 1)?;
-    // SAFETY: the context is current; the data outlives the copying call.
-    unsafe {
-        gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, light_buffer.buffers[0]);
-        let bytes = size_of_val(light_data.as_slice()).max(16);
-        let zero = [[0f32; 4]];
-        let ptr = if light_data.is_empty() { zero.as_ptr() } else { light_data.as_ptr() };
-        gl::BufferData(gl::SHADER_STORAGE_BUFFER, bytes as isize, ptr.cast(), gl::STATIC_DRAW);
-        gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
     }
-    ctx.check_error("uploading lights")?;
 
-    // Prototypes, described and uploaded once each, only if some instance uses them.
-    let scene = job.scene;
-    let mut used = vec![false; scene.prototypes.len()];
-    for inst in &scene.instances {
-        used[inst.prototype] = true;
-    }
-    let mut gpu: HashMap<usize, GpuPrototype<'_>> = HashMap::new();
-    for (i, proto) in scene.prototypes.iter().enumerate() {
-        if !used[i] {
-            continue;
+    fn render(&mut self, job: &RenderJob<'_>, rctx: &RenderContext<'_>, build_start: Instant) -> Result<RenderOutput> {
+        let ctx = self.ctx;
+        let (w, h) = (job.width, job.height);
+        if self.framebuffer.as_ref().is_none_or(|fb| (fb.width(), fb.height()) != (w, h)) {
+            self.framebuffer = None;
+            self.framebuffer = Some(Framebuffer::new(ctx, w, h)?);
         }
-        let g = match describe(&proto.geometry()?) {
-            Ok(data) => upload_mesh(ctx, &data)?,
-            Err(Some(curves)) => GpuPrototype::Curves(curves),
-            Err(None) => GpuPrototype::Nothing,
+        let projection = Projection::new(&job.camera, w, h, DEFAULT_NEAR);
+        let clip_from_world = projection.clip_from_world_f64();
+        self.frame += 1;
+        let frame = self.frame;
+
+        // Lights, std430: three vec4 per light.
+        let light_data: Vec<[f32; 4]> = job
+            .lights
+            .iter()
+            .flat_map(|l| {
+                let p = l.position.as_vec3();
+                [
+                    [p.x, p.y, p.z, 1.0],
+                    [l.colour.x, l.colour.y, l.colour.z, 0.0],
+                    [l.falloff[0], l.falloff[1], l.falloff[2], 0.0],
+                ]
+            })
+            .collect();
+        ctx.make_current()?;
+        // SAFETY: the context is current; the data outlives the copying call.
+        unsafe {
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.light_buffer.buffers[0]);
+            let bytes = size_of_val(light_data.as_slice()).max(16);
+            let zero = [[0f32; 4]];
+            let ptr = if light_data.is_empty() { zero.as_ptr() } else { light_data.as_ptr() };
+            gl::BufferData(gl::SHADER_STORAGE_BUFFER, bytes as isize, ptr.cast(), gl::STREAM_DRAW);
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
+        }
+        ctx.check_error("uploading lights")?;
+
+        // Prototypes the scene uses, uploaded unless an earlier frame did.
+        let scene = job.scene;
+        let stride = (1.0 / job.options.hair_density.clamp(1e-6, 1.0)).round().max(1.0) as usize;
+        let mut keys = vec![None; scene.prototypes.len()];
+        for inst in &scene.instances {
+            if keys[inst.prototype].is_some() {
+                continue;
+            }
+            let geometry = scene.prototypes[inst.prototype].geometry()?;
+            let key = geometry_key(&geometry);
+            let entry = match self.cache.entry(key) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(v) => {
+                    let gpu = match &geometry {
+                        Geometry::Curves(c) => upload_curves(ctx, c)?,
+                        g => match describe(g) {
+                            Some(data) => upload_mesh(ctx, &data)?,
+                            None => GpuPrototype::Nothing,
+                        },
+                    };
+                    v.insert(Cached { _geometry: geometry.clone(), gpu, frame })
+                }
+            };
+            entry.frame = frame;
+            if let (GpuPrototype::Curves { lines, stride: s, count }, Geometry::Curves(c)) = (&mut entry.gpu, &geometry)
+            {
+                if *s != stride {
+                    let indices = strand_indices(c, stride);
+                    lines.upload_indices(&indices)?;
+                    (*s, *count) = (stride, indices.len());
+                }
+            }
+            keys[inst.prototype] = Some(key);
+        }
+        // Uploads no instance uses any more go now, so memory follows the scene.
+        self.cache.retain(|_, c| c.frame == frame);
+        let build_seconds = build_start.elapsed().as_secs_f64();
+
+        let trace_start = Instant::now();
+        let fb = self.framebuffer.as_ref().expect("made above");
+        rctx.progress.start("rasterising", scene.instances.len() as u64);
+        fb.clear([0.0, 0.0, 0.0, 1.0])?;
+        let mesh = &self.mesh;
+        // Sky: every pixel, no depth.
+        // SAFETY: the context is current; programs and VAOs are alive.
+        unsafe {
+            common_state();
+            gl::Disable(gl::DEPTH_TEST);
+            gl::DepthMask(gl::FALSE);
+            gl::Disable(gl::BLEND);
+            gl::UseProgram(self.sky.id);
+            gl::UniformMatrix4fv(
+                self.sky.uniform("direction_from_clip"),
+                1,
+                gl::FALSE,
+                projection.world_direction_from_clip().to_cols_array().as_ptr(),
+            );
+            gl::BindVertexArray(self.sky_vao.vao);
+            gl::DrawArrays(gl::TRIANGLES, 0, 3);
+            gl::BindVertexArray(0);
+
+            // Meshes.
+            gl::Enable(gl::DEPTH_TEST);
+            gl::DepthFunc(gl::GREATER);
+            gl::DepthMask(gl::TRUE);
+            gl::UseProgram(mesh.program.id);
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, self.light_buffer.buffers[0]);
+            gl::Uniform1i(mesh.light_count, job.lights.len() as i32);
+            gl::Uniform3f(mesh.ambient, job.ambient.x, job.ambient.y, job.ambient.z);
+        }
+        ctx.check_error("drawing the sky")?;
+        for inst in &scene.instances {
+            if rctx.progress.cancelled() {
+                return Err(EngineError::Cancelled);
+            }
+            let Some(key) = keys[inst.prototype] else { continue };
+            if let GpuPrototype::Mesh { buffers, count } = &self.cache[&key].gpu {
+                let m = inst.world_from_object;
+                let normal = DMat3::from_mat4(m).inverse().transpose();
+                let normal: Mat3 = if normal.is_finite() { normal.as_mat3() } else { Mat3::ZERO };
+                let k = inst.material.kd;
+                // SAFETY: the mesh program is in use; the VAO and its index buffer are alive.
+                unsafe {
+                    gl::UniformMatrix4fv(mesh.clip_from_object, 1, gl::FALSE, mat(clip_from_world * m).as_ptr());
+                    gl::UniformMatrix4fv(mesh.world_from_object, 1, gl::FALSE, mat(m).as_ptr());
+                    gl::UniformMatrix3fv(mesh.normal_to_world, 1, gl::FALSE, normal.to_cols_array().as_ptr());
+                    gl::Uniform3f(mesh.kd, k.x, k.y, k.z);
+                    gl::BindVertexArray(buffers.vao);
+                    gl::DrawElements(gl::TRIANGLES, *count as i32, gl::UNSIGNED_INT, std::ptr::null());
+                }
+                rctx.progress.advance(1);
+            }
+        }
+        // SAFETY: the context is current.
+        unsafe {
+            gl::BindVertexArray(0);
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, 0);
+            gl::UseProgram(0);
+        }
+        ctx.check_error("drawing preview meshes")?;
+
+        // Curves: opaque lines in the strand colours.
+        for inst in &scene.instances {
+            let Some(key) = keys[inst.prototype] else { continue };
+            if let GpuPrototype::Curves { lines, count, .. } = &self.cache[&key].gpu {
+                let m = (clip_from_world * inst.world_from_object).as_mat4();
+                fb.bind()?;
+                lines.draw_segments(&m, Blend::Opaque, *count)?;
+                rctx.progress.advance(1);
+            }
+        }
+        rctx.progress.finish();
+        let image = fb.read_image(&job.camera, DEFAULT_NEAR)?;
+        let stats = RenderStats {
+            build_seconds,
+            trace_seconds: trace_start.elapsed().as_secs_f64(),
+            threads: 1,
+            ..Default::default()
         };
-        gpu.insert(i, g);
+        Ok(RenderOutput { image, stats })
     }
-    let build_seconds = build_start.elapsed().as_secs_f64();
-
-    let trace_start = Instant::now();
-    rctx.progress.start("rasterising", scene.instances.len() as u64);
-    fb.clear([0.0, 0.0, 0.0, 1.0])?;
-    // Sky: every pixel, no depth.
-    // SAFETY: the context is current; programs and VAOs are alive.
-    unsafe {
-        common_state();
-        gl::Disable(gl::DEPTH_TEST);
-        gl::DepthMask(gl::FALSE);
-        gl::Disable(gl::BLEND);
-        gl::UseProgram(sky.id);
-        gl::UniformMatrix4fv(
-            sky.uniform("direction_from_clip"),
-            1,
-            gl::FALSE,
-            projection.world_direction_from_clip().to_cols_array().as_ptr(),
-        );
-        gl::BindVertexArray(sky_vao.vao);
-        gl::DrawArrays(gl::TRIANGLES, 0, 3);
-        gl::BindVertexArray(0);
-
-        // Meshes.
-        gl::Enable(gl::DEPTH_TEST);
-        gl::DepthFunc(gl::GREATER);
-        gl::DepthMask(gl::TRUE);
-        gl::UseProgram(mesh.program.id);
-        gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, light_buffer.buffers[0]);
-        gl::Uniform1i(mesh.light_count, job.lights.len() as i32);
-        gl::Uniform3f(mesh.ambient, job.ambient.x, job.ambient.y, job.ambient.z);
-    }
-    ctx.check_error("drawing the sky")?;
-    for inst in &scene.instances {
-        if rctx.progress.cancelled() {
-            return Err(EngineError::Cancelled);
-        }
-        if let Some(GpuPrototype::Mesh { buffers, count }) = gpu.get(&inst.prototype) {
-            let m = inst.world_from_object;
-            let normal = DMat3::from_mat4(m).inverse().transpose();
-            let normal: Mat3 = if normal.is_finite() { normal.as_mat3() } else { Mat3::ZERO };
-            let k = inst.material.kd;
-            // SAFETY: the mesh program is in use; the VAO and its index buffer are alive.
-            unsafe {
-                gl::UniformMatrix4fv(mesh.clip_from_object, 1, gl::FALSE, mat(clip_from_world * m).as_ptr());
-                gl::UniformMatrix4fv(mesh.world_from_object, 1, gl::FALSE, mat(m).as_ptr());
-                gl::UniformMatrix3fv(mesh.normal_to_world, 1, gl::FALSE, normal.to_cols_array().as_ptr());
-                gl::Uniform3f(mesh.kd, k.x, k.y, k.z);
-                gl::BindVertexArray(buffers.vao);
-                gl::DrawElements(gl::TRIANGLES, *count as i32, gl::UNSIGNED_INT, std::ptr::null());
-            }
-            rctx.progress.advance(1);
-        }
-    }
-    // SAFETY: the context is current.
-    unsafe {
-        gl::BindVertexArray(0);
-        gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, 0);
-        gl::UseProgram(0);
-    }
-    ctx.check_error("drawing preview meshes")?;
-
-    // Curves, one upload per prototype, opaque lines in the strand colours.
-    for (i, proto) in &gpu {
-        let GpuPrototype::Curves(curves) = proto else { continue };
-        let points: Vec<Vec3> = curves.points.iter().map(|&(p, _)| p).collect();
-        let mut colours = Vec::with_capacity(points.len());
-        let mut indices = Vec::new();
-        for s in 0..curves.strand_count() {
-            let start = curves.strand_starts[s] as usize;
-            let n = curves.strand(s).len();
-            let c = curves.strand_colours.get(s).copied().unwrap_or([1.0; 4]);
-            colours.extend(std::iter::repeat_n(c, n));
-            for k in start..(start + n).saturating_sub(1) {
-                indices.extend_from_slice(&[k as u32, k as u32 + 1]);
-            }
-        }
-        lines.upload_vertices(&points, &colours)?;
-        lines.upload_indices(&indices)?;
-        for inst in scene.instances.iter().filter(|inst| inst.prototype == *i) {
-            let m = (clip_from_world * inst.world_from_object).as_mat4();
-            fb.bind()?;
-            lines.draw_segments(&m, Blend::Opaque, indices.len())?;
-            rctx.progress.advance(1);
-        }
-    }
-    rctx.progress.finish();
-    let image = fb.read_image(&job.camera, DEFAULT_NEAR)?;
-    let stats = RenderStats {
-        build_seconds,
-        trace_seconds: trace_start.elapsed().as_secs_f64(),
-        threads: 1,
-        ..Default::default()
-    };
-    Ok(RenderOutput { image, stats })
 }
 
 fn mat(m: DMat4) -> [f32; 16] {
