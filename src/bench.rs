@@ -26,6 +26,9 @@ pub enum Suite {
     /// The standard hair frame: the standard groom on the CC0 head at 512², one light,
     /// full hair lighting, a 6 × 512² shadow cube, the ray-traced head, the GL blend pass.
     Frame,
+    /// The face demo's frames (examples/face.lua, long hair, at its window's scene size):
+    /// interactive preview frames while the head turns, Hair Lighting, Ray Trace.
+    Face,
     /// Everything.
     All,
 }
@@ -44,6 +47,11 @@ pub struct BenchArgs {
     /// Image width and height in pixels.
     #[arg(long, value_name = "N", default_value_t = 512)]
     resolution: u32,
+
+    /// The examples folder, for the face benchmark [default: ./examples when it holds
+    /// lib/face_scene.lua, else the source tree's].
+    #[arg(long, value_name = "DIR")]
+    examples: Option<PathBuf>,
 
     /// Repetitions of each measurement; the best and the median are printed.
     #[arg(long, value_name = "N", default_value_t = 5)]
@@ -65,7 +73,10 @@ pub fn run(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> R
         hair(args, registry.clone(), base.clone())?;
     }
     if matches!(args.suite, Suite::Frame | Suite::All) {
-        frame(args, registry, base)?;
+        frame(args, registry.clone(), base.clone())?;
+    }
+    if matches!(args.suite, Suite::Face | Suite::All) {
+        face(args, registry, base)?;
     }
     Ok(())
 }
@@ -322,4 +333,122 @@ fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "unknown".into())
+}
+
+/// The face demo's scene area at its default window size (760 × 640 less the menu bar,
+/// buttons and status line), in pixels.
+const FACE_SCENE: (u32, u32) = (760, 565);
+
+/// Builds face.lua's long-hair scene and returns a function that makes a frame of it,
+/// turned by a given angle, in a given mode.
+const FACE: &str = r#"
+package.path = EXAMPLES .. '/lib/?.lua;' .. package.path
+local face = require('face_scene')
+local hair = face.grow('long')
+local root, turn = face.scene(hair)
+local lights = face.lights()
+bench_stats = hair:stats()
+function bench_frame(mode, degrees)
+  turn:reset_transform()
+  turn:rotate({0.3, 1, 0.1}, degrees)
+  local density = (mode == "preview") and face.INTERACTIVE_DENSITY or 1
+  return gr.frame(root, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, lights,
+                  {mode = mode, density = density})
+end
+"#;
+
+fn face(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> Result<(), String> {
+    let examples = match &args.examples {
+        Some(d) => d.clone(),
+        None if Path::new("examples/lib/face_scene.lua").is_file() => PathBuf::from("examples"),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("examples"),
+    };
+    if !examples.join("lib/face_scene.lua").is_file() {
+        return Err(format!("the face benchmark needs {}/lib/face_scene.lua (see --examples)", examples.display()));
+    }
+    let runs = args.runs.max(1);
+    let (w, h) = FACE_SCENE;
+    let session = Session::new(registry, SessionOptions { quiet: true, ..base.clone() }).map_err(|e| e.to_string())?;
+    let lua = session.lua();
+    let fail = |e: mlua::Error| e.to_string();
+    lua.globals().set("EXAMPLES", examples.display().to_string()).map_err(fail)?;
+    lua.load(FACE).set_name("=bench face").exec().map_err(fail)?;
+    let stats: mlua::Table = lua.globals().get("bench_stats").map_err(fail)?;
+    let strands: f64 = stats.get("strands").unwrap_or(f64::NAN);
+    let segments: f64 = stats.get("segments").unwrap_or(f64::NAN);
+    let make: mlua::Function = lua.globals().get("bench_frame").map_err(fail)?;
+    let frame = |mode: &str, degrees: f64| -> Result<(Arc<grsh_gr::Frame>, f64), String> {
+        let t = Instant::now();
+        let ud: mlua::AnyUserData = make.call((mode, degrees)).map_err(fail)?;
+        let f = ud.borrow::<grsh_gr::LuaFrame>().map_err(fail)?.0.clone();
+        Ok((f, t.elapsed().as_secs_f64()))
+    };
+    println!(
+        "\nthe face demo: long hair, {strands:.0} strands, {segments:.0} segments, {w}x{h} scene (load average {})",
+        load_average()
+    );
+
+    // Interactive frames: what one step of a drag costs — the Lua callback's frame (the
+    // scene snapshot), the render on the window's render thread, the 8-bit conversion the
+    // texture upload needs. The first frame also uploads the scene; it is reported apart.
+    let mut first = None;
+    let mut total = Vec::new();
+    let mut renders = Vec::new();
+    let (mut snap_sum, mut convert_sum) = (0.0, 0.0);
+    let n = (runs * 6).max(12);
+    for i in 0..=n {
+        let (f, snap) = frame("preview", 3.0 * i as f64)?;
+        let t = Instant::now();
+        let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
+        let render = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        std::hint::black_box(out.image.to_rgb8());
+        let convert = t.elapsed().as_secs_f64();
+        if i == 0 {
+            first = Some(snap + render + convert);
+            continue;
+        }
+        snap_sum += snap;
+        convert_sum += convert;
+        renders.push(render);
+        total.push(snap + render + convert);
+    }
+    total.sort_by(f64::total_cmp);
+    renders.sort_by(f64::total_cmp);
+    let median = total[total.len() / 2];
+    println!(
+        "interactive frame at {:.3} density (unlit): {:.1} ms best / {:.1} ms median = {:.0} fps (target ≤ 50 ms); \
+         render {:.1} ms median, snapshot {:.2} ms, 8-bit conversion {:.1} ms; first frame (uploads) {:.1} ms",
+        grsh_gr::DEFAULT_PREVIEW_DENSITY,
+        total[0] * 1e3,
+        median * 1e3,
+        1.0 / median,
+        renders[renders.len() / 2] * 1e3,
+        snap_sum / n as f64 * 1e3,
+        convert_sum / n as f64 * 1e3,
+        first.unwrap_or(f64::NAN) * 1e3
+    );
+
+    for (mode, label, target) in [("hair", "Hair Lighting", "≤ 2 s"), ("raytrace", "Ray Trace", "")] {
+        let mut times = Vec::new();
+        let mut stages = Vec::new();
+        for i in 0..runs {
+            let (f, snap) = frame(mode, 5.0 * i as f64)?;
+            let t = Instant::now();
+            let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
+            times.push(snap + t.elapsed().as_secs_f64());
+            stages = out.stages;
+        }
+        times.sort_by(f64::total_cmp);
+        let list: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {:.0} ms", s * 1e3)).collect();
+        println!(
+            "{label}: {:.3} s best / {:.3} s median{}; last run: {}",
+            times[0],
+            times[times.len() / 2],
+            if target.is_empty() { String::new() } else { format!(" (target {target})") },
+            list.join(", ")
+        );
+    }
+    println!("load average after: {}", load_average());
+    Ok(())
 }

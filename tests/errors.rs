@@ -130,7 +130,32 @@ fn wrong_types_name_the_function_and_argument() {
     check("ball:set_material(light)", &["node:set_material: argument 1 (material) must be a material"]);
     check("root:set_material(red)", &["`root` is not a geometry node"]);
     check("root:translate(1, nil, 3)", &["node:translate: argument 2 (y) must be a number, got nil"]);
-    check("root:rotate('w', 10)", &["node:rotate: argument 1 (axis ('x', 'y' or 'z')) must be 'x', 'y' or 'z'"]);
+    check(
+        "root:rotate('w', 10)",
+        &["node:rotate: argument 1 (axis ('x', 'y', 'z' or {x, y, z})) must be 'x', 'y', 'z' or an axis {x, y, z}"],
+    );
+    check("root:rotate({0, 0, 0}, 10)", &["node:rotate: argument 1", "must be a non-zero axis"]);
+    check("root:rotate({0, 1}, 10)", &["node:rotate: argument 1", "table of three numbers"]);
+    check("root:reset_transform(1)", &["node:reset_transform"]);
+    check("ball:set_colour({1, 0, 0})", &["node:set_colour: `ball` is a sphere, not hair"]);
+    check("root:set_colour({1, 0, 0})", &["node:set_colour: `root` is not a geometry node"]);
+    check(
+        "gr.frame(root, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {light}, {mode = 'fast'})",
+        &["gr.frame: argument 8", "mode 'preview', 'hair' or 'raytrace' (got 'fast')"],
+    );
+    check(
+        "gr.frame(root, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {light}, {density = 2})",
+        &["gr.frame: argument 8", "density in (0, 1] (got number 2)"],
+    );
+    check(
+        "gr.frame(root, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {light}, {colour = 1})",
+        &["gr.frame: argument 8", "`colour` = number 1 is neither"],
+    );
+    check("gr.frame(root, {0, 0, 5})", &["gr.frame"]);
+    check(
+        "gr.frame(root, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {light}):render(0, 8)",
+        &["frame:render", "0x8"],
+    );
     check("root:rotate('x', '10deg')", &["node:rotate: argument 2 (angle (degrees)) must be a number"]);
 }
 

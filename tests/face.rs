@@ -24,3 +24,21 @@ fn headless_face_renders_one_distinct_png_per_style() {
         }
     }
 }
+
+#[test]
+fn a_missing_head_mesh_fails_at_start_naming_the_file() {
+    // face.lua and its scene module, without the assets folder beside them.
+    let s = Scratch::new("face-no-head");
+    std::fs::create_dir_all(s.path().join("lib")).unwrap();
+    for f in ["face.lua", "lib/face_scene.lua"] {
+        std::fs::copy(project().join("examples").join(f), s.path().join(f)).unwrap();
+    }
+    let err = run_fail(s.path(), &["face.lua", "--headless"]);
+    assert!(err.contains("head mesh") && err.contains("head.obj") && err.contains("missing"), "{err}");
+    assert!(err.contains("face.lua:"), "the error should name the script line: {err}");
+    let pngs = std::fs::read_dir(s.path())
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+        .count();
+    assert_eq!(pngs, 0, "nothing should be rendered");
+}

@@ -1,7 +1,8 @@
 //! The `ui` module in a real window under a private Xvfb: a button's callback runs (a
 //! marker file, and the scene turning from blue to red in an `xwd` screenshot), a failing
-//! callback leaves the loop alive, a slider reports when let go, a frame renders off the UI
-//! thread and shows, and File → Quit exits with status 0.
+//! callback leaves the loop alive, a frame renders off the UI thread and shows, a long ray
+//! trace shows progress, leaves the window responsive and stops on Cancel, a slider reports
+//! when let go, and File → Quit exits with status 0.
 
 mod common;
 
@@ -32,6 +33,9 @@ win:button('Press me', function()
   local f = assert(io.open({marker:?}, 'w')); f:write('pressed'); f:close()
   win:show(solid(1, 0, 0)); win:status('pressed')
 end)
+win:button('Touch', function()
+  local f = assert(io.open({marker:?}, 'w')); f:write('touched'); f:close()
+end)
 win:button('Fail', function() error('this callback fails on purpose') end)
 win:button('Frame', function()
   local s = gr.nh_sphere('ball', {{0, 0, 0}}, 1)
@@ -41,6 +45,12 @@ win:button('Frame', function()
   win:show(frame, function(img)
     local f = assert(io.open({framed:?}, 'w')); f:write(img:width() .. 'x' .. img:height()); f:close()
   end)
+end)
+win:button('Slow', function()
+  local s = gr.nh_sphere('ball', {{0, 0, 0}}, 1)
+  local root = gr.node('root'); root:add_child(s)
+  win:show(gr.frame(root, {{0, 0, 4}}, {{0, 0, -1}}, {{0, 1, 0}}, 50, {{0.2, 0.2, 0.2}},
+                    {{gr.light({{3, 3, 3}}, {{1, 1, 1}}, {{1, 0, 0}})}}, {{mode = 'raytrace'}}))
 end)
 win:menu('Parameters', {{ {{'Length…', function()
   win:slider_dialog{{ title = 'Length', sliders = {{ {{'length', 0, 2, 1.0}} }}, on_change = function(v)
@@ -60,7 +70,7 @@ print('bye')
     .unwrap();
 
     let mut command = Command::new(env!("CARGO_BIN_EXE_grsh"));
-    command.arg(&script).current_dir(s.path());
+    command.args(["--samples", "1024"]).arg(&script).current_dir(s.path());
     let mut app = App::launch(&x, command, &title);
     let scene = wait_for("the scene's layout line", 20, || app.centre("image", "scene"));
     let (wx, wy) = app.origin;
@@ -90,6 +100,17 @@ print('bye')
         let p = x.screenshot().pixel(wx + area.0 + area.2 / 2, wy + area.1 + area.3 / 2);
         (p[1] > 150 && p[0] < 80 && p[2] < 80).then_some(())
     });
+
+    // A long ray trace (the test runs grsh with 1024 samples per pixel) runs off the UI
+    // thread: the status line shows its progress and a Cancel button, the window keeps
+    // answering (another button's callback runs meanwhile), and Cancel stops it.
+    let _ = std::fs::remove_file(&marker);
+    app.click(&x, "button", "Slow");
+    wait_for("the progress bar's Cancel button", 20, || app.rect("button", "Cancel"));
+    app.click(&x, "button", "Touch");
+    wait_for("a callback while the ray trace runs", 10, || marker.exists().then_some(()));
+    app.click(&x, "button", "Cancel");
+    wait_for("the ray trace to stop", 10, || app.status().filter(|s| s.contains("ray tracing cancelled")).map(drop));
 
     // A slider dialog from a menu: pressing the slider's left end and letting go reports a small value.
     app.menu(&x, "Parameters", "Length…");

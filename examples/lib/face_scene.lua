@@ -57,13 +57,21 @@ local styles = {}
 M.styles = styles
 M.style_names = {'long', 'bob', 'side_part', 'ponytail', 'crop'}
 
--- Long and straight: heavy hair falling to the shoulders, a fringe above the brows.
+-- The front of the head, where a fringe grows: it is cut above the brows.
+local function front(fx, fy, fz)
+  return fz > 0.25 or (fz > -0.05 and math.abs(fx) < 0.6)
+end
+
+-- Long and straight: heavy hair falling past the shoulders, a fringe above the brows;
+-- the hair at the temples is swept back, behind the ears.
 styles.long = {
   length = function(theta, phi, fx, fy, fz) return 2.2 - 0.9 * math.max(0, fz / 1.03) end,
-  force = function(theta, phi, fx, fy, fz, x, y, z) return {0.25 * fx, -14.0, -2.0} end,
+  force = function(theta, phi, fx, fy, fz, x, y, z)
+    return {0.25 * fx, -14.0, -2.0 - 10.0 * math.max(0, fz)}
+  end,
   clip = function(theta, phi, fx, fy, fz)
     if bald(fx, fy, fz) then return {everything} end
-    if fz > 0.25 then return {level(7.80)} end
+    if front(fx, fy, fz) then return {level(7.80)} end
     return {level(5.95)}
   end,
 }
@@ -71,10 +79,12 @@ styles.long = {
 -- A bob: cut level with the jaw all round, with a straight fringe.
 styles.bob = {
   length = function(theta, phi, fx, fy, fz) return 1.5 end,
-  force = function(theta, phi, fx, fy, fz, x, y, z) return {0.9 * fx, -10.0, -1.0} end,
+  force = function(theta, phi, fx, fy, fz, x, y, z)
+    return {0.9 * fx, -10.0, -1.0 - 6.0 * math.max(0, fz)}
+  end,
   clip = function(theta, phi, fx, fy, fz)
     if bald(fx, fy, fz) then return {everything} end
-    if fz > 0.25 then return {level(7.78)} end
+    if front(fx, fy, fz) then return {level(7.78)} end
     return {{{0, 6.95, 0}, {0, -1, -0.25}}}       -- the jaw line, a little lower at the back
   end,
 }
@@ -94,26 +104,32 @@ styles.side_part = {
   end,
 }
 
--- A ponytail: a hair band at the back of the head pulls the strands towards it; past
--- the band they hang down.
-local BAND = {0, 7.55, -0.55}
+-- A ponytail: the hair is combed back over the scalp towards a hair band at the back of
+-- the head (the force is the direction to the band with its part along the skull's radius
+-- taken out, plus a little pressure onto the scalp); past the band they hang, gathered.
+local BAND = {0, 7.45, -0.62}
 styles.ponytail = {
   length = function(theta, phi, fx, fy, fz)
     local dx, dy, dz = CENTRE[1] + fx - BAND[1], CENTRE[2] + fy - BAND[2], CENTRE[3] + fz - BAND[3]
-    return math.sqrt(dx * dx + dy * dy + dz * dz) + 1.0
+    return 1.25 * math.sqrt(dx * dx + dy * dy + dz * dz) + 1.2
   end,
   force = function(theta, phi, fx, fy, fz, x, y, z)
     local dx, dy, dz = BAND[1] - x, BAND[2] - y, BAND[3] - z
     local d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if d > 0.12 and z > BAND[3] - 0.05 then
-      local k = 40.0 / d
-      return {k * dx, k * dy - 2.0, k * dz}
-    end
-    return {0, -16.0, -1.0}
+    -- Through the band the tail hangs, gathered towards the line below the band.
+    if d < 0.2 or z < BAND[3] then return {12 * (BAND[1] - x), -16.0, 12 * (BAND[3] - 0.1 - z)} end
+    local rx, ry, rz = x - CENTRE[1], y - CENTRE[2], z - CENTRE[3]
+    local r = math.sqrt(rx * rx + ry * ry + rz * rz)
+    rx, ry, rz = rx / r, ry / r, rz / r
+    local along = dx * rx + dy * ry + dz * rz
+    local tx, ty, tz = dx - along * rx, dy - along * ry, dz - along * rz
+    local t = math.sqrt(tx * tx + ty * ty + tz * tz) + 1e-9
+    local k = 30.0
+    return {k * tx / t - 4 * rx, k * ty / t - 4 * ry - 2.0, k * tz / t - 4 * rz}
   end,
   clip = function(theta, phi, fx, fy, fz)
     if bald(fx, fy, fz) then return {everything} end
-    return {level(6.2)}
+    return {level(6.0)}
   end,
 }
 

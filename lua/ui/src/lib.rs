@@ -176,6 +176,8 @@ pub struct Model {
     pub on_drag: Option<Callback>,
     pub on_drag_end: Option<Callback>,
     pub dialogs: Vec<Dialog>,
+    /// Set by `show(image)` and `show(render_fn)`: the frame being rendered is no longer wanted.
+    pub cancel_frames: bool,
     /// Callbacks to run once the next frame is on screen (`win:later`).
     pub later: Vec<Callback>,
     pub quit: bool,
@@ -671,6 +673,9 @@ impl<'w> App<'w> {
                 self.report(e);
             }
         }
+        if std::mem::take(&mut self.win.0.borrow_mut().cancel_frames) {
+            self.worker.cancel_all();
+        }
         // The render function or frame, when it or the scene area's size changed.
         let (render, frame, render_gen) = {
             let m = self.win.0.borrow();
@@ -920,6 +925,7 @@ impl UserData for UiWindow {
                     let mut m = this.0.borrow_mut();
                     m.render = Some(render);
                     m.frame = None;
+                    m.cancel_frames = true;
                     m.render_generation += 1;
                 }
                 Value::UserData(ud) if ud.is::<LuaFrame>() => {
@@ -934,6 +940,7 @@ impl UserData for UiWindow {
                     let mut m = this.0.borrow_mut();
                     m.render = None;
                     m.frame = None;
+                    m.cancel_frames = true;
                     m.epoch += 1;
                     m.set_image(img);
                 }

@@ -153,7 +153,7 @@ impl Worker {
         self.shared.0.lock().ok().and_then(|s| s.running.clone())
     }
 
-    /// Cancels what runs and drops what waits (the window closed).
+    /// Cancels what runs and drops what waits (the window closed, or it shows something else).
     pub fn cancel_all(&self) {
         if let Ok(mut slot) = self.shared.0.lock() {
             slot.pending = None;

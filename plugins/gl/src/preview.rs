@@ -147,8 +147,8 @@ enum GpuPrototype {
         buffers: Buffers<'static>,
         count: usize,
     },
-    /// A line drawer holding the curve's points and colours, with the index list of the
-    /// strand stride it was last drawn at.
+    /// A line drawer holding the curve's points and colours, and the strip indices of the
+    /// density it was last drawn at.
     Curves {
         lines: LineDrawer<'static>,
         stride: usize,
@@ -223,17 +223,26 @@ fn upload_curves(ctx: &'static GlContext, curves: &CurveSet) -> Result<GpuProtot
     Ok(GpuPrototype::Curves { lines, stride: 0, count: 0 })
 }
 
-/// Segment index pairs of every `stride`-th strand.
-fn strand_indices(curves: &CurveSet, stride: usize) -> Vec<u32> {
-    let mut indices = Vec::new();
+/// Line-strip indices of every `stride`-th strand, each strip ended by the restart index.
+/// Below full density (interaction frames) a strip also skips every other joint: on
+/// llvmpipe a frame's cost is mostly per segment, and a turning head needs the shape of
+/// the hair, not its detail. Opaque lines need no order.
+fn strand_strips(curves: &CurveSet, stride: usize) -> Vec<u32> {
+    let joint_step = if stride > 1 { 2 } else { 1 };
+    let mut out = Vec::new();
     for s in (0..curves.strand_count()).step_by(stride.max(1)) {
         let start = curves.strand_starts[s] as usize;
         let n = curves.strand(s).len();
-        for k in start..(start + n).saturating_sub(1) {
-            indices.extend_from_slice(&[k as u32, k as u32 + 1]);
+        if n < 2 {
+            continue;
         }
+        out.extend((start..start + n).step_by(joint_step).map(|k| k as u32));
+        if (n - 1) % joint_step != 0 {
+            out.push((start + n - 1) as u32);
+        }
+        out.push(u32::MAX);
     }
-    indices
+    out
 }
 
 /// The geometry's address: the key of its cached upload.
@@ -265,7 +274,8 @@ fn describe(geometry: &Geometry) -> Option<MeshData> {
 /// The OpenGL preview renderer (`"gl-preview"`): every instance of the flat scene
 /// rasterised with its world matrix (triangles as given, spheres as 32 × 16 UV spheres,
 /// custom geometry through `tessellate()` and skipped without one, curves as opaque
-/// one-pixel lines in their strand colours — every ⌈1/`hair_density`⌉-th strand, see
+/// one-pixel lines in their strand colours — every ⌈1/`hair_density`⌉-th strand, and below
+/// full density every other joint of it, see
 /// [`RenderOptions::hair_density`](grsh_engine::RenderOptions::hair_density)), no
 /// back-face culling (negative scales flip winding, as the seed noted), lit by
 /// `ambient·kd + Σ lights colour·att(d)·kd·|N·L|` (two-sided, no specular, no shadows)
@@ -404,7 +414,7 @@ impl PreviewState {
             if let (GpuPrototype::Curves { lines, stride: s, count }, Geometry::Curves(c)) = (&mut entry.gpu, &geometry)
             {
                 if *s != stride {
-                    let indices = strand_indices(c, stride);
+                    let indices = strand_strips(c, stride);
                     lines.upload_indices(&indices)?;
                     (*s, *count) = (stride, indices.len());
                 }
@@ -484,7 +494,7 @@ impl PreviewState {
             if let GpuPrototype::Curves { lines, count, .. } = &self.cache[&key].gpu {
                 let m = (clip_from_world * inst.world_from_object).as_mat4();
                 fb.bind()?;
-                lines.draw_segments(&m, Blend::Opaque, *count)?;
+                lines.draw_indexed_strips(&m, Blend::Opaque, *count)?;
                 rctx.progress.advance(1);
             }
         }

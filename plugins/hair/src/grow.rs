@@ -330,7 +330,15 @@ fn step(st: &mut StrandState, prev: DVec3, i: u32, f: DVec3, env: &Env<'_>, plan
     let f_perp = f - u * f.dot(u);
     // q − p_{i−1} = d·u + y_i·f̂⊥ with y_i = ‖f⊥‖·d³·(k−i+1)²/(4·EI); |q − p| ≥ d > 0.
     let q = u * st.d + f_perp * (st.c0 * m * m);
-    let dir = q / q.length();
+    let mut dir = q / q.length();
+    // A step never bends the strand past the force's own direction: where the deflection
+    // is many times the segment length (long, heavy hair near the root), the closed form
+    // would swing the segment beyond the load, the next step would swing it back, and
+    // hanging hair would zig-zag in bands. A cantilever under a load comes to rest along it.
+    let fp = f_perp.length();
+    if fp > 0.0 && (fp * st.c0 * m * m).atan2(st.d) > fp.atan2(f.dot(u)) {
+        dir = f / f.length();
+    }
     let mut p = prev + dir * st.d;
     let mut moved = false;
     if env.collision && env.inside(p) {

@@ -41,7 +41,8 @@ fn front_strand(length: f64, rigidity: f64, force: VectorField, segments: u32, p
 /// stays in the plane of `u_0` and `f̂`; let `α_i` be the angle of segment `i` from `u_0`
 /// towards `f̂`. Then `‖f⊥‖ = ‖f‖·cos α_{i−1}`, and the step `q − p = d·u + y_i·f̂⊥` turns
 /// the direction by `atan(y_i / d)` with `y_i = ‖f⊥‖·d³·(k−i+1)²/(4·EI)`:
-/// `α_i = α_{i−1} + atan(d²·(k−i+1)²·‖f‖·cos α_{i−1} / (4·EI))`, `α_0 = 0`, and
+/// `α_i = min(α_{i−1} + atan(d²·(k−i+1)²·‖f‖·cos α_{i−1} / (4·EI)), π/2)`, `α_0 = 0` (a
+/// step never bends the strand past the force's direction, at `π/2`), and
 /// `p_i = p_{i−1} + d·(cos α_i·u_0 + sin α_i·f̂)`.
 fn closed_form(root: DVec3, u0: DVec3, f: DVec3, length: f64, rigidity: f64, k: u32) -> Vec<DVec3> {
     let d = length / k as f64;
@@ -51,7 +52,7 @@ fn closed_form(root: DVec3, u0: DVec3, f: DVec3, length: f64, rigidity: f64, k: 
     let mut p = root;
     for i in 1..=k {
         let m = (k - i + 1) as f64;
-        alpha += (d * d * m * m * g * alpha.cos() / (4.0 * rigidity)).atan();
+        alpha = (alpha + (d * d * m * m * g * alpha.cos() / (4.0 * rigidity)).atan()).min(std::f64::consts::FRAC_PI_2);
         p += (u0 * alpha.cos() + f_hat * alpha.sin()) * d;
         points.push(p);
     }
