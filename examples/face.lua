@@ -92,7 +92,6 @@ local function regrow(what)
   win:status(('growing %s…'):format(what))
   -- Let the status line reach the screen before the (fraction of a second) growth.
   win:later(function()
-    local started = os.clock()
     local ok, hair = pcall(face.grow, state.style,
                            {length_scale = state.length_scale, colour = state.colour})
     if not ok then
@@ -106,7 +105,7 @@ local function regrow(what)
     state.root, state.turn = face.scene(hair)
     local st = hair:stats()
     win:status(('%s: %d strands, %d segments, grown in %.2f s — drag to turn the head')
-               :format(state.style, st.strands, st.segments, os.clock() - started))
+               :format(what, st.strands, st.segments, st.seconds))
     show_preview(1)
   end)
 end

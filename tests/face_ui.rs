@@ -2,7 +2,7 @@
 //! person would: a drag turns the head, another style changes the hair, Hair Lighting
 //! changes the image, Save image writes a PNG equal to the window's scene area, a style
 //! whose function fails leaves its error in the status line and the old hair on screen,
-//! Colour changes the hair's hue, and Quit exits with status 0.
+//! Colour changes the hair's hue, Length regrows it, and Quit exits with status 0.
 //!
 //! Set GRSH_TEST_SHOTS=DIR to keep the screenshots it compares.
 
@@ -202,6 +202,21 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     let (h0, h1, n) = hue_of_changed(&blank_a, &blank_b);
     let dh = (h1 - h0).abs().min(360.0 - (h1 - h0).abs());
     assert!(n > 2000 && dh > 40.0, "the hair's hue went from {h0:.0}° to {h1:.0}° over {n} pixels");
+
+    // Length: the slider's left end regrows the hair at 0.3 of its length.
+    app.menu(&x, "Parameters", "Length…");
+    wait_for("the length slider", 20, || app.rect("slider", "length"));
+    std::thread::sleep(Duration::from_millis(400));
+    let slider = app.rect("slider", "length").unwrap();
+    let lengths = app.rect("dialog", "Hair length").unwrap();
+    let (sx, sy) = ((slider.0 + 2).to_string(), (slider.1 + slider.3 / 2).to_string());
+    x.xdotool(&["mousemove", "--window", &app.id, &sx, &sy, "mousedown", "1", "sleep", "0.15", "mouseup", "1"]);
+    wait_for("the shorter hair", 60, || app.status().filter(|t| t.contains("0.30× length:")).map(drop));
+    let shorter = settled(&x, &app, &scene);
+    keep("7-shorter", &scene, &shorter);
+    let cover = |rgb: &[u8]| blank(&blank(rgb, &scene, dialog), &scene, lengths);
+    let changed = differing(&cover(&recoloured), &cover(&shorter), 24);
+    assert!(changed > 1000, "regrowing at 0.3× length changed only {changed} pixels");
 
     app.menu(&x, "File", "Quit");
     let status = app.wait_exit(20);
