@@ -52,10 +52,14 @@ local function render_style(name, file)
   gr.render(root, file, 400, 400, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, face.lights())
 end
 
-if options.headless or ui == nil or not ui.has_display() then
+local function headless()
   for _, name in ipairs(face.style_names) do
     render_style(name, 'face-' .. name .. '.png')
   end
+end
+
+if options.headless or ui == nil or not ui.has_display() then
+  headless()
   return
 end
 
@@ -165,4 +169,15 @@ end)
 win:on_drag_end(function() show_preview(1) end)
 
 regrow(state.style)
-win:run()
+-- DISPLAY may name a server that is not there (an ssh session without X forwarding):
+-- that is no display either, so render the styles instead of failing.
+local ok, err = pcall(win.run, win)
+if not ok then
+  if tostring(err):find('cannot open a display', 1, true) then
+    io.stderr:write(('face.lua: %s; rendering every style to face-<style>.png instead\n')
+                    :format(tostring(err):match('[^\n]*')))
+    headless()
+  else
+    error(err, 0)
+  end
+end

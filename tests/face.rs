@@ -42,3 +42,17 @@ fn a_missing_head_mesh_fails_at_start_naming_the_file() {
         .count();
     assert_eq!(pngs, 0, "nothing should be rendered");
 }
+
+#[test]
+fn a_display_that_is_not_there_falls_back_to_the_headless_renders() {
+    let s = Scratch::new("face-bad-display");
+    let face = project().join("examples/face.lua");
+    let out =
+        grsh().args(["--quiet", face.to_str().unwrap()]).env("DISPLAY", ":987").current_dir(s.path()).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "face.lua failed with DISPLAY=:987: {err}");
+    assert!(err.contains("cannot open a display") && err.contains("rendering every style"), "{err}");
+    for n in ["long", "bob", "side_part", "ponytail", "crop"] {
+        assert!(s.path().join(format!("face-{n}.png")).is_file(), "no face-{n}.png; stderr: {err}");
+    }
+}

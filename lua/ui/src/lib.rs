@@ -1,68 +1,67 @@
-//! `grsh-ui`: a small windowed UI for Lua scripts — winit 0.30 + glutin 0.32 (via glutin-winit 0.5)
-//! + egui 0.37 painted with egui_glow.
+//! `grsh-ui`: the `ui` Lua module, a small windowed UI for scripts — winit 0.30 + glutin 0.32
+//! (via glutin-winit 0.5) + egui 0.37 painted with egui_glow. The `grsh` binary loads it for
+//! every script; examples/face.lua is built on it.
 //!
 //! A window has, top to bottom: a menu bar, a row of buttons, the scene (an engine
-//! [`grsh_engine::Image`] shown as a texture, filling the rest) and a status line. Dialogs (a colour
-//! picker, a set of sliders) float over the scene. The window repaints only when something happened
-//! (input, a callback changed the model, a resize) — never in a loop, unless `GRSH_UI_FPS` is set.
+//! [`grsh_engine::Image`] shown as a texture, filling the rest) and a one-line status line.
+//! Dialogs (a colour picker, a set of sliders, a line of text) float over the scene. The window
+//! repaints only when something happened (input, a callback changed the model, a render
+//! finished or progressed, a resize) — never in a loop, unless `GRSH_UI_FPS` is set.
 //!
 //! # Lua API
 //!
-//! [`register`] puts a `ui` table in the Lua state:
+//! [`register`] puts a `ui` table in the Lua state; docs/LUA-API.md ("Windows") is the
+//! reference:
 //!
 //! ```lua
-//! local win = ui.window{ title = 'Face', width = 800, height = 600 }   -- not opened yet
-//! win:menu('File', { {'Save image…', function() win:save('face.png') end},
-//!                    {'Quit',        function() win:quit() end} })
-//! win:button('Hair Lighting', function() win:status('lighting…') end)
-//! win:status('ready')                          -- the status line
-//! win:show(img)                                -- an image (from ui.image, later gr.render)
-//! win:show(function(w, h) return img end)      -- or a render function, called with the scene
-//!                                              -- area's size in pixels whenever that size changes
-//! win:on_drag(function(dx, dy) ... end)        -- button-one drag over the scene, in pixels
-//! win:colour_dialog{ title = 'Colour', colour = {0.4, 0.25, 0.1},
-//!                    on_change = function(r, g, b) ... end }   -- opens (or re-opens) it
-//! win:slider_dialog{ title = 'Length', sliders = { {'length', 0, 2, 1.0}, {'curl', 0, 1, 0} },
-//!                    on_change = function(values) ... end }    -- values = {length=…, curl=…}
-//! win:save('out.png')                          -- writes the shown image, exactly, as PNG
-//! win:quit()                                   -- leaves win:run() after the current callback
-//! win:run()                                    -- opens the window; returns when it closes
-//!
-//! ui.has_display()          -- false when DISPLAY is unset (only winit's X11 backend is built;
-//!                           -- Wayland sessions have XWayland's DISPLAY): then render PNGs, as
-//!                           -- win:run() would raise 'cannot open a display: …'
-//! local img = ui.image(w, h, function(x, y) return r, g, b end)   -- linear RGB in [0, 1]
-//! img:width(), img:height(), img:save(path)
+//! local win = ui.window{ title = 'Face', width = 760, height = 640, fps = false }  -- not open yet
+//! win:menu('File', { {'Save image…', function() win:prompt{ title = 'Save image', label = 'File',
+//!                        text = 'face.png', on_ok = function(path) win:save(path) end } end},
+//!                    {'Quit', function() win:quit() end} })
+//! win:button('Ray Trace', function() win:show(gr.frame(root, eye, view, up, fov, amb, lights)) end)
+//! win:status('ready')
+//! win:show(frame [, on_done])   -- a gr.frame, rendered at the scene's size on the render thread
+//! win:show(image)               -- an image (frame:render, ui.image)
+//! win:show(function(w, h) return image end)   -- called on the UI thread when the size changes
+//! win:on_drag(function(dx, dy, x, y, w, h) end); win:on_drag_end(function() end)
+//! win:later(function() end)     -- once the next frame is on screen
+//! win:colour_dialog{...}; win:slider_dialog{...}; win:prompt{...}
+//! win:save('out.png'); win:image(); win:quit(); win:run()
+//! local ball = ui.arcball{ view = {0, 0, -1}, up = {0, 1, 0} }  -- ball:drag, ball:rotation
+//! ui.has_display(); ui.image(w, h, function(x, y) return r, g, b end)
 //! ```
 //!
 //! Every callback is a Lua function called on the UI thread (the thread that called `win:run()`),
 //! between frames, with no Rust borrow held: a callback may call any `win:` method. A callback that
-//! raises an error does not end the loop: its message goes to the status line (and stderr).
+//! raises an error does not end the loop: its first line goes to the status line (all of it to
+//! stderr).
 //!
 //! Menus, buttons and dialogs may be added before or during `run()`; the window redraws after every
 //! callback. `run()` may be called again after it returns (the event loop is kept per thread and
 //! re-entered with `run_app_on_demand`), but only one window runs at a time.
 //!
-//! # Not built yet (the design they should follow)
+//! # Renders off the UI thread
 //!
-//! - **Long renders off the UI thread.** Lua (mlua without `send`) cannot leave the UI thread, so a
-//!   long render is a Rust job: e.g. `win:render_async(job, on_done)` where `job` is a Rust-side
-//!   render request (a `gr` scene + camera), run on a worker thread that reports
-//!   [`grsh_engine::Progress`] and wakes the loop through an `EventLoopProxy` user event; the status
-//!   line shows progress and a Cancel button, and `on_done(image)` runs on the UI thread. The loop
-//!   already only redraws on events, so a wake-up event is all the worker needs.
-//! - **Arcball**: `win:on_drag` already delivers button-one drags over the scene, in pixels; the
-//!   arcball maths belongs in the script (or a tiny Rust helper) and re-renders at preview density.
-//! - **GL preview in the window**: the `gl` crate's preview could draw straight into this context
-//!   (an `egui_glow` paint callback) instead of through an `Image` texture, if the `gl` pass restores
-//!   the state egui expects (PLATFORM.md).
+//! Lua (mlua without `send`) cannot leave the UI thread, so what crosses is a `gr.frame`: a
+//! flattened scene, camera and lights with no Lua in it ([`grsh_gr::Frame`]). `win:show(frame)`
+//! hands it to the event loop's render thread (`worker.rs`), which renders it at the scene
+//! area's size with a [`grsh_engine::Progress`] that counts work, answers Cancel, and wakes the
+//! loop through an `EventLoopProxy` at most ten times a second; the finished image comes back
+//! as a user event. One request waits at a time (a newer one replaces it); a running preview is
+//! left to finish, a running hair-lighting or ray-traced frame is cancelled by any newer request.
+//! Results older than the image on screen are dropped, so frames never go back in time. The
+//! render thread keeps its GL context and the preview's uploads for the process, so turning a
+//! scene re-renders without recompiling or re-uploading anything.
 //!
 //! # Test hooks (environment)
 //!
 //! - `GRSH_UI_LAYOUT=1`: print `layout <kind> <x> <y> <w> <h> <label>` to stderr (physical pixels,
-//!   window-relative) whenever a widget's rectangle changes, so xdotool can click real widgets.
+//!   window-relative) whenever a widget's rectangle changes, so xdotool can click real widgets:
+//!   menus, items, buttons, sliders, fields, dialogs, the colour picker and its hue bar, the scene
+//!   image and area, and the status text.
 //! - `GRSH_UI_GL=egl`: create the context through EGL rather than GLX.
-//! - `GRSH_UI_FPS=1`: print the GL API, version and renderer; redraw continuously and print `fps <n> frame_ms <cpu ms per frame>` every second.
+//! - `GRSH_UI_FPS=1`: print the GL API, version and renderer; redraw continuously and print
+//!   `fps <n> frame_ms <cpu ms per frame>` every second.
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -501,10 +500,15 @@ impl<'w> App<'w> {
                         }
                     });
                 });
+                let mut stacked = 0.0;
                 for d in &mut m.dialogs {
                     if !d.open {
                         continue;
                     }
+                    // Each open dialog starts a title bar lower than the one before, so a
+                    // second dialog does not hide the first one's title and close button.
+                    let offset = egui::vec2(-12.0 - stacked, 64.0 + stacked);
+                    stacked += 28.0;
                     let mut open = true;
                     let mut close = false;
                     let cb = d.on_change.clone();
@@ -515,7 +519,7 @@ impl<'w> App<'w> {
                     let shown = egui::Window::new(&d.title)
                         .open(&mut open)
                         .pivot(egui::Align2::RIGHT_TOP)
-                        .default_pos(screen.right_top() + egui::vec2(-12.0, 64.0))
+                        .default_pos(screen.right_top() + offset)
                         .show(ui.ctx(), |ui| match &mut d.kind {
                             DialogKind::Colour(hsva) => {
                                 let r = ui.scope(|ui| {
