@@ -417,6 +417,11 @@ fn render(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>) -> mlua::
     render_with(lua, fname, a, root, FrameMode::RayTrace)
 }
 
+/// How the camera and light arguments of `gr.render`, `gr.preview` and `gr.frame` are named
+/// in messages, in order.
+const VIEW_NAMES: [&str; 6] =
+    ["eye {x, y, z}", "view {x, y, z}", "up {x, y, z}", "fov (degrees)", "ambient {r, g, b}", "lights {light, ...}"];
+
 /// The camera and lights of `gr.render`'s arguments from index `o` on:
 /// eye, view, up, fov, ambient, lights.
 fn view_args(lua: &Lua, fname: &str, a: &Args<'_>, o: usize) -> mlua::Result<(Camera, Vec3, Vec<PointLight>)> {
@@ -449,19 +454,8 @@ fn snapshot(lua: &Lua, fname: &str, root: NodeId) -> mlua::Result<(FlatScene, Ar
 
 /// `gr.render` (ray traced) or `gr.preview` (rasterised), to a PNG file.
 fn render_with(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>, mode: FrameMode) -> mlua::Result<()> {
-    const NAMES: &[&str] = &[
-        "root node",
-        "file name",
-        "width",
-        "height",
-        "eye {x, y, z}",
-        "view {x, y, z}",
-        "up {x, y, z}",
-        "fov (degrees)",
-        "ambient {r, g, b}",
-        "lights {light, ...}",
-    ];
-    let names = if root.is_some() { &NAMES[1..] } else { NAMES };
+    let names: Vec<&str> = ["root node", "file name", "width", "height"].into_iter().chain(VIEW_NAMES).collect();
+    let names = if root.is_some() { &names[1..] } else { &names[..] };
     let a = Args::exact(lua, fname, names, a)?;
     let o = usize::from(root.is_none());
     let root = match root {
@@ -510,22 +504,9 @@ fn render_with(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>, mode
 /// (`frame:render(w, h)`, or a window's `win:show(frame)` on its render thread).
 fn frame(lua: &Lua, a: MultiValue) -> mlua::Result<LuaFrame> {
     const FNAME: &str = "gr.frame";
-    let a = Args::between(
-        lua,
-        FNAME,
-        &[
-            "root node",
-            "eye {x, y, z}",
-            "view {x, y, z}",
-            "up {x, y, z}",
-            "fov (degrees)",
-            "ambient {r, g, b}",
-            "lights {light, ...}",
-            "options {mode = ..., density = ...}",
-        ],
-        7,
-        a,
-    )?;
+    let names: Vec<&str> =
+        std::iter::once("root node").chain(VIEW_NAMES).chain(["options {mode = ..., density = ...}"]).collect();
+    let a = Args::between(lua, FNAME, &names, 7, a)?;
     let root = node_arg(&a, 0)?;
     let (camera, ambient, lights) = view_args(lua, FNAME, &a, 1)?;
     let (mut mode, mut density) = (FrameMode::RayTrace, DEFAULT_PREVIEW_DENSITY);

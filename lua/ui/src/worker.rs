@@ -11,11 +11,14 @@
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use grsh_engine::{EngineError, Image, Progress};
 use grsh_gr::{Frame, FrameMode};
 use winit::event_loop::EventLoopProxy;
+
+/// The least time between two progress wake-ups of the UI thread.
+const WAKE_EVERY_MS: u64 = 100;
 
 /// What the render thread tells the UI thread.
 #[derive(Debug)]
@@ -39,7 +42,10 @@ pub struct JobProgress {
     done: AtomicU64,
     cancel: AtomicBool,
     proxy: Mutex<EventLoopProxy<UiEvent>>,
-    last_wake: Mutex<Instant>,
+    /// Milliseconds after `started` of the last wake-up; atomic, because renderers report
+    /// progress from every thread of their parallel loops.
+    last_wake_ms: AtomicU64,
+    started: Instant,
 }
 
 impl JobProgress {
@@ -50,7 +56,8 @@ impl JobProgress {
             done: AtomicU64::new(0),
             cancel: AtomicBool::new(false),
             proxy: Mutex::new(proxy),
-            last_wake: Mutex::new(Instant::now()),
+            last_wake_ms: AtomicU64::new(0),
+            started: Instant::now(),
         }
     }
 
@@ -69,9 +76,13 @@ impl JobProgress {
 
     /// Wakes the UI thread at most ten times a second, so the bar moves without a flood.
     fn wake(&self) {
-        let Ok(mut last) = self.last_wake.lock() else { return };
-        if last.elapsed() >= Duration::from_millis(100) {
-            *last = Instant::now();
+        let now = self.started.elapsed().as_millis() as u64;
+        let last = self.last_wake_ms.load(Ordering::Relaxed);
+        // Only the thread that wins the exchange sends, so the proxy's lock is taken at most
+        // ten times a second, never per unit of work.
+        if now >= last + WAKE_EVERY_MS
+            && self.last_wake_ms.compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed).is_ok()
+        {
             if let Ok(p) = self.proxy.lock() {
                 let _ = p.send_event(UiEvent::Progress);
             }

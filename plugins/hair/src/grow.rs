@@ -335,8 +335,11 @@ fn step(st: &mut StrandState, prev: DVec3, i: u32, f: DVec3, env: &Env<'_>, plan
     // is many times the segment length (long, heavy hair near the root), the closed form
     // would swing the segment beyond the load, the next step would swing it back, and
     // hanging hair would zig-zag in bands. A cantilever under a load comes to rest along it.
-    let fp = f_perp.length();
-    if fp > 0.0 && (fp * st.c0 * m * m).atan2(st.d) > fp.atan2(f.dot(u)) {
+    // The turn is atan(y_i/d) and the force lies atan2(‖f⊥‖, f·u) from u; with
+    // y_i = ‖f⊥‖·c0·m² the comparison needs no trigonometry: it passes the force exactly
+    // when f·u > 0 and c0·m²·(f·u) > d (a force at 90° or more from u is never passed).
+    let fu = f.dot(u);
+    if fu > 0.0 && st.c0 * m * m * fu > st.d && f_perp.length_squared() > 0.0 {
         dir = f / f.length();
     }
     let mut p = prev + dir * st.d;
