@@ -72,9 +72,16 @@ pub struct BenchArgs {
     #[arg(long, value_name = "DIR")]
     reference: Option<PathBuf>,
 
-    /// Samples per pixel, for `pbr`.
-    #[arg(long, value_name = "N", default_value_t = 64)]
-    spp: u32,
+    /// Samples per pixel, for `pbr` [default: each scene's own: 64 for ball and swatch,
+    /// 16 for bob].
+    #[arg(long, value_name = "N")]
+    spp: Option<u32>,
+
+    /// For `pbr`: install Mitsuba 3 (the `mitsuba` wheel) into a virtual environment in
+    /// grsh's cache folder when it is not there yet, to time it side by side. Its LLVM
+    /// variant also needs libLLVM (Debian: `apt-get install libllvm19`).
+    #[arg(long)]
+    install_mitsuba: bool,
 }
 
 struct Case {
@@ -318,7 +325,14 @@ pub fn run(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> R
     // The physically based figures take minutes and the project's reference scenes, so
     // `all` leaves them to `grsh bench pbr`.
     if args.suite == Suite::Pbr {
-        crate::bench_pbr::run(registry, args.reference.clone(), args.spp, args.runs)?;
+        let opts = crate::bench_pbr::PbrOptions {
+            reference: args.reference.clone(),
+            spp: args.spp,
+            runs: args.runs,
+            install_mitsuba: args.install_mitsuba,
+            bundle: bundle.path().to_path_buf(),
+        };
+        crate::bench_pbr::run(registry, opts)?;
     }
     Ok(())
 }
@@ -590,7 +604,7 @@ fn render_once(
     outcome.renders.into_iter().next().ok_or_else(|| format!("{} rendered nothing", script.display()))
 }
 
-fn load_average() -> String {
+pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "unknown".into())

@@ -208,3 +208,134 @@ pub fn default_dir() -> Option<PathBuf> {
     let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/hair-pbr");
     here.is_dir().then_some(here)
 }
+
+/// A scene description (`scene.json`, in the reference scenes' format; see their README)
+/// as a grsh script that renders it with the `path` renderer to `out`, so that grsh and
+/// Mitsuba can be run on one file, each as a whole process. Besides the references'
+/// `curves` and `sphere` shapes it knows `mesh`: an OBJ `file` (relative to the scene's
+/// folder), a `transform` (a list of `["translate", [x, y, z]]`, `["rotate", "x"|"y"|"z",
+/// degrees]` and `["scale", [x, y, z]]`, outermost first) and a diffuse `bsdf`.
+pub fn lua_script(scene_json: &Path, out: &Path, spp: u32, seed: u64) -> Result<String, String> {
+    let text = std::fs::read_to_string(scene_json).map_err(|e| format!("cannot read {}: {e}", scene_json.display()))?;
+    let d: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", scene_json.display()))?;
+    let dir = scene_json.parent().unwrap_or(Path::new("."));
+    let fail = |m: String| format!("{}: {m}", scene_json.display());
+    let v = |x: DVec3| format!("{{{}, {}, {}}}", x.x, x.y, x.z);
+    let q = |p: &Path| format!("{:?}", p.to_string_lossy());
+    let lua_vec = |val: &Value, what: &str| vec3(val, what).map(v).map_err(fail);
+    let mut s = String::from("local root = gr.node('root')\n");
+    for (i, shape) in d["shapes"].as_array().into_iter().flatten().enumerate() {
+        let file = |key: &str| -> Result<String, String> {
+            let f = shape[key].as_str().ok_or_else(|| fail(format!("shape {i} has no `{key}`")))?;
+            Ok(q(&dir.join(f)))
+        };
+        match shape["type"].as_str() {
+            Some("curves") => {
+                let b = &shape["bsdf"];
+                let n = |k: &str| number(b, k).map_err(fail);
+                s += &format!(
+                    "local s{i} = gr.curves('shape{i}', {})\n\
+                     s{i}:set_material(gr.hair_material{{eumelanin = {}, pheomelanin = {}, roughness = {}, azimuthal_roughness = {}, tilt = {}, ior = {}}})\n\
+                     root:add_child(s{i})\n",
+                    file("file")?,
+                    n("eumelanin")?,
+                    n("pheomelanin")?,
+                    n("longitudinal_roughness")?,
+                    n("azimuthal_roughness")?,
+                    n("scale_tilt_deg")?,
+                    n("int_ior")?
+                );
+            }
+            Some(kind @ ("sphere" | "mesh")) => {
+                let kd = lua_vec(&shape["bsdf"]["albedo_rgb"], "a diffuse albedo")?;
+                // One node per transform, so that the script's era (which orders a node's
+                // own transforms) does not matter.
+                let mut parent = "root".to_string();
+                let mut k = 0;
+                let mut node = |s: &mut String, parent: &mut String, op: String| {
+                    s.push_str(&format!(
+                        "local t{i}_{k} = gr.node('t{i}_{k}')\nt{i}_{k}:{op}\n{parent}:add_child(t{i}_{k})\n"
+                    ));
+                    *parent = format!("t{i}_{k}");
+                    k += 1;
+                };
+                let prim = if kind == "sphere" {
+                    let c = vec3(&shape["center"], "a sphere's centre").map_err(fail)?;
+                    let r = number(shape, "radius").map_err(fail)?;
+                    node(&mut s, &mut parent, format!("translate({}, {}, {})", c.x, c.y, c.z));
+                    node(&mut s, &mut parent, format!("scale({r}, {r}, {r})"));
+                    format!("gr.sphere('shape{i}')")
+                } else {
+                    for op in shape["transform"].as_array().into_iter().flatten() {
+                        let op = op.as_array().ok_or_else(|| fail(format!("shape {i}: a transform is not a list")))?;
+                        let call = match (op.first().and_then(Value::as_str), op.get(1), op.get(2)) {
+                            (Some(f @ ("translate" | "scale")), Some(x), None) => {
+                                let x = vec3(x, "a transform's vector").map_err(fail)?;
+                                format!("{f}({}, {}, {})", x.x, x.y, x.z)
+                            }
+                            (Some("rotate"), Some(Value::String(axis)), Some(deg)) if deg.is_number() => {
+                                format!("rotate('{axis}', {deg})")
+                            }
+                            _ => return Err(fail(format!("shape {i}: cannot read the transform {op:?}"))),
+                        };
+                        node(&mut s, &mut parent, call);
+                    }
+                    format!("gr.mesh('shape{i}', {})", file("file")?)
+                };
+                s += &format!(
+                    "local s{i} = {prim}\ns{i}:set_material(gr.material({kd}, {{0, 0, 0}}, 0))\n{parent}:add_child(s{i})\n"
+                );
+            }
+            other => return Err(fail(format!("shape {i} has a type grsh does not load here: {other:?}"))),
+        }
+    }
+    let film = &d["film"];
+    let cam = &d["camera"];
+    let eye = vec3(&cam["eye"], "camera.eye").map_err(fail)?;
+    let target = vec3(&cam["target"], "camera.target").map_err(fail)?;
+    let mut lights = Vec::new();
+    for l in d["lights"].as_array().into_iter().flatten() {
+        lights.push(format!(
+            "gr.light({}, {}, {{0, 0, 1}})",
+            lua_vec(&l["position"], "a light's position")?,
+            lua_vec(&l["intensity_rgb"], "a light's intensity")?
+        ));
+    }
+    let ambient = match d.get("environment") {
+        Some(Value::Object(_)) => lua_vec(&d["environment"]["radiance_rgb"], "the environment")?,
+        _ => "{0, 0, 0}".into(),
+    };
+    let integrator = &d["integrator"];
+    s += &format!(
+        "gr.render(root, {}, {}, {}, {}, {}, {}, {}, {ambient}, {{{}}},\n  {{renderer = 'path', samples = {spp}, seed = {seed}, max_depth = {}, rr_depth = {}}})\n",
+        q(out),
+        number(film, "width").map_err(fail)?,
+        number(film, "height").map_err(fail)?,
+        v(eye),
+        v(target - eye),
+        lua_vec(&cam["up"], "camera.up")?,
+        number(cam, "fov_deg").map_err(fail)?,
+        lights.join(", "),
+        number(integrator, "max_depth").map_err(fail)?,
+        number(integrator, "rr_depth").map_err(fail)?,
+    );
+    Ok(s)
+}
+
+/// The camera and film size of a `scene.json`.
+pub fn camera_of(scene_json: &Path) -> Result<(Camera, u32, u32), String> {
+    let text = std::fs::read_to_string(scene_json).map_err(|e| format!("cannot read {}: {e}", scene_json.display()))?;
+    let d: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", scene_json.display()))?;
+    let fail = |m: String| format!("{}: {m}", scene_json.display());
+    let cam = &d["camera"];
+    let eye = vec3(&cam["eye"], "camera.eye").map_err(fail)?;
+    let target = vec3(&cam["target"], "camera.target").map_err(fail)?;
+    let camera = Camera {
+        eye,
+        view: target - eye,
+        up: vec3(&cam["up"], "camera.up").map_err(fail)?,
+        fov_y_degrees: number(cam, "fov_deg").map_err(fail)?,
+    };
+    let film = &d["film"];
+    Ok((camera, number(film, "width").map_err(fail)? as u32, number(film, "height").map_err(fail)? as u32))
+}

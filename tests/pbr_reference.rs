@@ -29,51 +29,12 @@ fn floor_64(dir: &Path) -> f64 {
     m["64spp_vs_reference"]["all"]["rel_mae"].as_f64().unwrap()
 }
 
-/// The scene as a grsh script.
-fn lua_scene(sc: &reference::ReferenceScene, out: &str, spp: u32) -> String {
-    let v = |d: grsh_engine::glam::DVec3| format!("{{{}, {}, {}}}", d.x, d.y, d.z);
-    let f = |x: grsh_engine::glam::Vec3| format!("{{{}, {}, {}}}", x.x, x.y, x.z);
-    let grsh_engine::Pigment::Melanin { eumelanin, pheomelanin } = sc.hair.pigment else { panic!("melanin hair") };
-    let mut s = format!(
-        "local root = gr.node('root')\n\
-         local hair = gr.curves('hair', '{}')\n\
-         hair:set_material(gr.hair_material{{eumelanin = {eumelanin}, pheomelanin = {pheomelanin}, roughness = {}, azimuthal_roughness = {}, tilt = {}, ior = {}}})\n\
-         root:add_child(hair)\n",
-        sc.strands_file.display(),
-        sc.hair.roughness,
-        sc.hair.azimuthal_roughness,
-        sc.hair.tilt,
-        sc.hair.ior
-    );
-    if let Some(kd) = sc.albedo {
-        s += &format!(
-            "local ball = gr.sphere('ball')\nball:set_material(gr.material({}, {{0, 0, 0}}, 0))\nroot:add_child(ball)\n",
-            f(kd)
-        );
-    }
-    let lights: Vec<String> =
-        sc.lights.iter().map(|l| format!("gr.light({}, {}, {{0, 0, 1}})", v(l.position), f(l.colour))).collect();
-    s += &format!(
-        "gr.render(root, '{out}', {}, {}, {}, {}, {}, {}, {}, {{{}}}, {{renderer = 'path', samples = {spp}, max_depth = {}, seed = 1}})\n",
-        sc.width,
-        sc.height,
-        v(sc.camera.eye),
-        v(sc.camera.view),
-        v(sc.camera.up),
-        sc.camera.fov_y_degrees,
-        f(sc.ambient),
-        lights.join(", "),
-        sc.max_depth
-    );
-    s
-}
-
 /// `bias` is the most a channel's mean may be off, relative.
 fn check_scene(name: &str, margin: f64, bias: f64) {
     let dir = hair_pbr().join(name);
-    let sc = reference::load(&dir).unwrap();
     let scratch = Scratch::new(&format!("pbr-{name}"));
-    scratch.write("scene.lua", &lua_scene(&sc, "out.exr", 64));
+    let script = reference::lua_script(&dir.join("scene.json"), &scratch.path().join("out.exr"), 64, 1).unwrap();
+    scratch.write("scene.lua", &script);
     run_ok(scratch.path(), &["--quiet", "scene.lua"]);
     let ours = Image::read(&scratch.path().join("out.exr")).unwrap();
     let theirs = Image::read(&dir.join("reference.exr")).unwrap();

@@ -611,3 +611,62 @@ fn scenes_outlive_their_accelerator_and_are_send_and_sync() {
     .unwrap();
     assert!((hit.unwrap().t - 4.0).abs() < 1e-5);
 }
+
+#[test]
+fn a_prototype_used_once_hits_as_it_does_when_instanced() {
+    // The same three prototypes placed once (so the accelerator bakes them into the
+    // top-level scene) and twice (so it instances them): every ray must report the
+    // same instance, part, distance and normal either way.
+    let curves = CurveSet {
+        points: vec![
+            (Vec3::new(-1.0, 0.0, 0.0), 0.1),
+            (Vec3::new(0.0, 0.2, 0.0), 0.08),
+            (Vec3::new(1.0, 0.0, 0.3), 0.05),
+        ],
+        strand_starts: vec![0],
+        strand_colours: vec![[1.0; 4]],
+        ..Default::default()
+    };
+    let tri = TriangleMesh {
+        positions: vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        triangles: vec![[0, 1, 2]],
+    };
+    let prototypes =
+        || vec![Geometry::Curves(Arc::new(curves.clone())), unit_sphere(), Geometry::Triangles(Arc::new(tri.clone()))];
+    let rot = Quat::from_axis_angle(Vec3::new(1.0, 2.0, 3.0).normalize(), 0.7);
+    let placed = vec![
+        instance(0, Mat4::from_scale_rotation_translation(Vec3::splat(2.0), rot, Vec3::new(0.0, 0.0, -3.0))),
+        instance(1, Mat4::from_scale_rotation_translation(Vec3::splat(0.5), rot, Vec3::new(3.0, 0.0, -2.0))),
+        // Triangles take any affine map, shear included.
+        instance(
+            2,
+            Mat4::from_cols_array(&[1.0, 0.0, 0.0, 0.0, 0.5, 2.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -3.0, 0.0, -2.0, 1.0]),
+        ),
+    ];
+    let once = build(prototypes(), placed.clone());
+    let mut twice_instances = placed.clone();
+    for p in 0..3 {
+        twice_instances.push(instance(p, Mat4::from_translation(Vec3::new(0.0, 1000.0, 0.0))));
+    }
+    let twice = build(prototypes(), twice_instances);
+    let mut hits = 0;
+    for iy in 0..40 {
+        for ix in 0..80 {
+            let o = Vec3::new(-5.0 + ix as f32 * 0.125, -2.5 + iy as f32 * 0.125, 10.0);
+            let r = ray(o, Vec3::new(0.01, -0.02, -1.0));
+            let (a, b) = (once.intersect(&r, 0.0, f32::INFINITY), twice.intersect(&r, 0.0, f32::INFINITY));
+            match (a, b) {
+                (None, None) => {}
+                (Some(a), Some(b)) => {
+                    hits += 1;
+                    assert_eq!((a.instance, a.part), (b.instance, b.part), "ray from {o}");
+                    assert!((a.t - b.t).abs() < 1e-4 * b.t, "ray from {o}: t {} against {}", a.t, b.t);
+                    assert_parallel(a.normal, b.normal, 1e-3, &format!("ray from {o}"));
+                }
+                (a, b) => panic!("ray from {o}: {a:?} placed once, {b:?} instanced"),
+            }
+            assert_eq!(once.occluded(&r, 0.0, f32::INFINITY), twice.occluded(&r, 0.0, f32::INFINITY));
+        }
+    }
+    assert!(hits > 300, "only {hits} rays hit: the test scene is not in view");
+}

@@ -181,6 +181,11 @@ fn scene() -> EmbreeScene {
             InstanceDesc { prototype: 0, world_from_object: Mat4::from_translation(Vec3::new(0.0, 0.0, 0.0)) },
             InstanceDesc { prototype: 1, world_from_object: Mat4::from_translation(Vec3::new(10.0, 0.0, 0.0)) },
             InstanceDesc { prototype: 2, world_from_object: Mat4::from_translation(Vec3::new(19.5, -0.5, -0.5)) },
+            // Second, far-away uses of the triangle and the sphere keep them instanced
+            // (a prototype used once is placed in the top-level scene, where hits carry
+            // no instance ids), so every case below goes through an Embree instance.
+            InstanceDesc { prototype: 0, world_from_object: Mat4::from_translation(Vec3::new(0.0, 100.0, 0.0)) },
+            InstanceDesc { prototype: 1, world_from_object: Mat4::from_translation(Vec3::new(10.0, 100.0, 0.0)) },
         ],
     };
     EmbreeAccelerator::new().build_scene(&geometry).unwrap()
