@@ -8,7 +8,7 @@
 //! and readback times and the segments drawn per second of drawing; and, for the sort
 //! alone, the crate's radix sort against rayon's `par_sort_unstable` on the same keys.
 //!
-//! Why [`LineMode::Segments`] is the default: blending needs back-to-front order *per
+//! Why the pass draws separate segments: blending needs back-to-front order *per
 //! segment* (strands cross each other in depth: a strand that hangs down the back of the
 //! head has its root behind the head and its tip beside the face), and strips can only be
 //! ordered per strand. PLATFORM.md measured strips ~2× faster than separate segments on
@@ -16,9 +16,11 @@
 //! buffer (each point uploaded once, the sorted index list the only per-frame data), and
 //! here, on 2 busy cores, strips cost about 0.5 s of llvmpipe CPU a frame against 0.75 s
 //! for segments (≈ 1.4×), with both frames well inside the 1.5 s budget. Correct order
-//! wins; the strips stay available as `LineMode::StrandStrips` for previews.
+//! wins, so the strips were removed; this example measures only what the renderer runs
+//! (blended, and opaque for the seed's `NO_PIXEL_BLEND`).
 //!
-//! A run (llvmpipe 15.0.6, 2 cores shared with other builds, so wall times vary ±50 %):
+//! A run (llvmpipe 15.0.6, 2 cores shared with other builds, so wall times vary ±50 %),
+//! from when the strips were still measured:
 //! ```text
 //! segments, blended (default)  sort 22.9 ms  upload 7.8 ms  draw 397 ms  readback 2.1 ms  frame 438 ms  2.0 Msegments/s  CPU 743 ms
 //! strips per strand, blended   sort  2.5 ms  upload 4.0 ms  draw 474 ms  readback 2.2 ms  frame 497 ms  1.7 Msegments/s  CPU 493 ms
@@ -31,7 +33,7 @@ use std::time::Instant;
 use grsh_engine::glam::{DVec3, Vec3};
 use grsh_engine::Camera;
 use grsh_gl::hair::sort_segments_back_to_front;
-use grsh_gl::{GlContext, HairInput, HairPass, HairStrands, HairTimings, LineMode};
+use grsh_gl::{GlContext, HairInput, HairPass, HairStrands, HairTimings};
 use rayon::prelude::*;
 
 /// Deterministic pseudo-random numbers in [0, 1).
@@ -140,12 +142,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut pass = HairPass::new(&ctx)?;
     println!("shaders: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
 
-    for (name, mode, blend) in [
-        ("segments, blended (default)", LineMode::Segments, true),
-        ("strips per strand, blended", LineMode::StrandStrips, true),
-        ("segments, opaque (NO_PIXEL_BLEND)", LineMode::Segments, false),
-    ] {
-        pass.mode = mode;
+    for (name, blend) in [("segments, blended (default)", true), ("segments, opaque (NO_PIXEL_BLEND)", false)] {
         pass.blend = blend;
         // A first frame compiles llvmpipe's shader variants and allocates; not counted.
         let first = Instant::now();

@@ -38,20 +38,6 @@ fn segment_starts(strands: &HairStrands) -> Vec<bool> {
     starts
 }
 
-/// How the sorted hair reaches the GL.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum LineMode {
-    /// Every segment on its own (`GL_LINES`), sorted back to front segment by segment:
-    /// the seed's order and the correct one for blending, since strands interleave in depth.
-    #[default]
-    Segments,
-    /// One line strip per strand (`glMultiDrawArrays(GL_LINE_STRIP)`), strands sorted back
-    /// to front by their mean view depth: fewer vertices for the GL to process, but a
-    /// strand that crosses another in depth blends in the wrong order. About 1.4× less
-    /// llvmpipe time than [`LineMode::Segments`] (measurements in the crate docs).
-    StrandStrips,
-}
-
 /// What the hair pass measured, in seconds (wall time).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct HairTimings {
@@ -296,16 +282,6 @@ impl<'c> LineDrawer<'c> {
         self.end();
         self.ctx.check_error("drawing hair strips")
     }
-
-    /// Draws one line strip per `(first, count)` of the uploaded vertices, in order.
-    pub fn draw_strips(&self, clip_from_world: &Mat4, blend: Blend, firsts: &[i32], counts: &[i32]) -> Result<()> {
-        self.ctx.make_current()?;
-        self.begin(clip_from_world, blend);
-        // SAFETY: every strip lies inside the uploaded vertices; the slices are equally long.
-        unsafe { gl::MultiDrawArrays(gl::LINE_STRIP, firsts.as_ptr(), counts.as_ptr(), firsts.len() as i32) };
-        self.end();
-        self.ctx.check_error("drawing hair strips")
-    }
 }
 
 /// Loads a background image (colour and depth) into the bound framebuffer.
@@ -458,28 +434,6 @@ pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Ve
     keyed.into_par_iter().map(|(_, i)| i).collect()
 }
 
-/// Strands in drawing order for [`LineMode::StrandStrips`]: back to front by the mean view
-/// depth of their points, ties in strand order; strands with fewer than two points left out.
-pub fn sort_strands_back_to_front(strands: &HairStrands, camera: &Camera) -> Vec<u32> {
-    let eye = camera.eye.as_vec3();
-    let forward = camera.frame().forward.as_vec3();
-    let mut keyed: Vec<(u32, u32)> = (0..strands.strand_count())
-        .into_par_iter()
-        .filter_map(|s| {
-            let r = strands.strand_range(s);
-            if r.len() < 2 {
-                return None;
-            }
-            let n = r.len() as f32;
-            let mean = strands.points[r].iter().map(|&p| (p - eye).dot(forward)).sum::<f32>() / n;
-            Some((!ordered_bits(mean), s as u32))
-        })
-        .collect();
-    let mut scratch = Vec::new();
-    radix_sort_by_key(&mut keyed, &mut scratch, |k| k.0);
-    keyed.into_iter().map(|(_, s)| s).collect()
-}
-
 /// The seed's hair pass on a [`GlContext`]: shaders are compiled once and the framebuffer
 /// kept while the size stays the same, so rendering frame after frame pays only for the
 /// frame.
@@ -491,24 +445,18 @@ pub struct HairPass<'c> {
     /// Blend the lines (`true`, the seed's default), or draw them opaque with depth writes
     /// (`false`, the seed's `NO_PIXEL_BLEND`).
     pub blend: bool,
-    /// Separate sorted segments or one strip per strand; see [`LineMode`].
-    pub mode: LineMode,
     /// Near plane distance; hair closer to the eye is clipped.
     pub near: f32,
 }
 
 impl std::fmt::Debug for HairPass<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HairPass")
-            .field("blend", &self.blend)
-            .field("mode", &self.mode)
-            .field("near", &self.near)
-            .finish()
+        f.debug_struct("HairPass").field("blend", &self.blend).field("near", &self.near).finish()
     }
 }
 
 impl<'c> HairPass<'c> {
-    /// Compiles the pass's shaders on `ctx`. Blending on, [`LineMode::Segments`].
+    /// Compiles the pass's shaders on `ctx`. Blending on.
     pub fn new(ctx: &'c GlContext) -> Result<HairPass<'c>> {
         Ok(HairPass {
             ctx,
@@ -516,7 +464,6 @@ impl<'c> HairPass<'c> {
             background: BackgroundLoader::new(ctx)?,
             framebuffer: None,
             blend: true,
-            mode: LineMode::Segments,
             near: DEFAULT_NEAR,
         })
     }
@@ -548,31 +495,15 @@ impl<'c> HairPass<'c> {
 
         // Sort.
         let t = Instant::now();
-        let (order, strand_order) = match self.mode {
-            LineMode::Segments => (sort_segments_back_to_front(strands, &input.camera), Vec::new()),
-            LineMode::StrandStrips => (Vec::new(), sort_strands_back_to_front(strands, &input.camera)),
-        };
+        let order = sort_segments_back_to_front(strands, &input.camera);
         timings.sort_seconds = t.elapsed().as_secs_f64();
 
         // Upload.
         let t = Instant::now();
         self.lines.upload_vertices(&strands.points, &strands.colours)?;
-        let (mut firsts, mut counts) = (Vec::new(), Vec::new());
-        match self.mode {
-            LineMode::Segments => {
-                let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
-                self.lines.upload_indices(&indices)?;
-                timings.segments = order.len() as u64;
-            }
-            LineMode::StrandStrips => {
-                for &s in &strand_order {
-                    let r = strands.strand_range(s as usize);
-                    firsts.push(r.start as i32);
-                    counts.push(r.len() as i32);
-                    timings.segments += r.len() as u64 - 1;
-                }
-            }
-        }
+        let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
+        self.lines.upload_indices(&indices)?;
+        timings.segments = order.len() as u64;
         if let Some(bg) = input.background {
             self.background.upload(bg, &projection)?;
         }
@@ -587,10 +518,7 @@ impl<'c> HairPass<'c> {
             self.background.draw()?;
         }
         let blend = if self.blend { Blend::Alpha } else { Blend::Opaque };
-        match self.mode {
-            LineMode::Segments => self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?,
-            LineMode::StrandStrips => self.lines.draw_strips(&clip_from_world, blend, &firsts, &counts)?,
-        }
+        self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?;
         self.ctx.finish()?;
         timings.draw_seconds = t.elapsed().as_secs_f64();
 

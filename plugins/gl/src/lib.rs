@@ -23,8 +23,7 @@
 //! [`preview::background`]).
 //!
 //! # Parameters
-//! - [`HairPass::blend`] (default `true`), [`HairPass::mode`] ([`LineMode::Segments`],
-//!   the default, or [`LineMode::StrandStrips`]) and [`HairPass::near`] (the near plane,
+//! - [`HairPass::blend`] (default `true`) and [`HairPass::near`] (the near plane,
 //!   default [`projection::DEFAULT_NEAR`]).
 //! - The preview renderer has none: it takes the job's camera, size, ambient light and
 //!   lights; one sample per pixel, no shadows.
@@ -39,10 +38,10 @@
 //! The project's hair frame, 50,000 strands × 16 segments (800k segments) at 512²:
 //! sort 20–40 ms, upload 7–10 ms, draw 340–720 ms (best 330 ms), readback 2–3 ms, whole
 //! frame 0.38–0.98 s (target ≤ 1.5 s), 1.1–2.3 Msegments/s; llvmpipe spends ~0.75 s of CPU
-//! a frame. One strip per strand ([`LineMode::StrandStrips`]) draws in 240–550 ms with
-//! ~0.5 s of CPU: about 1.4× cheaper, but it orders whole strands, and strands cross in
-//! depth, so [`LineMode::Segments`] (indexed `GL_LINES` in per-segment order, the seed's
-//! order) is the default. Gathering the sorted segments into a non-indexed vertex list
+//! a frame. One strip per strand drew in 240–550 ms with ~0.5 s of CPU: about 1.4× cheaper,
+//! but it orders whole strands, and strands cross in depth, so the pass draws indexed
+//! `GL_LINES` in per-segment order (the seed's order); the strips were removed, since
+//! nothing but the benchmark drew them. Gathering the sorted segments into a non-indexed vertex list
 //! was slower (45 ms more upload, no faster drawing), and RGBA8 vertex colours saved
 //! nothing. A context takes 30–50 ms to create for the first time in a process (loading
 //! the driver) and 2–9 ms after that; the preview and the compositor share one per thread
@@ -54,7 +53,7 @@ pub mod preview;
 pub mod projection;
 
 pub use context::{thread_context, Framebuffer, GlContext, BACKEND, INSTALL_HINT};
-pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings, LineMode};
+pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings};
 pub use preview::PreviewRenderer;
 
 use grsh_engine::{CompositeJob, CompositeOutput, Plugin, Registry, Result, StrandCompositor};

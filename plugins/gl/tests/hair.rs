@@ -5,7 +5,7 @@ mod common;
 use common::{byte, bytes, bytes_of};
 use grsh_engine::glam::Vec3;
 use grsh_engine::{Camera, Image};
-use grsh_gl::{GlContext, HairInput, HairOutput, HairPass, HairStrands, LineMode};
+use grsh_gl::{GlContext, HairInput, HairOutput, HairPass, HairStrands};
 
 fn render(
     ctx: &GlContext,
@@ -194,26 +194,6 @@ fn opaque_lines_write_their_depth() {
         assert_eq!(bytes_of(out.image.pixel(x, h / 2)), [byte(0.2), byte(0.6), byte(0.4)]);
     }
     assert_eq!(out.image.depth[0], f32::INFINITY);
-}
-
-#[test]
-fn strips_draw_the_same_pixels_for_a_lone_strand() {
-    let ctx = common::context();
-    let cam = common::camera(30.0);
-    let mut s = HairStrands::new();
-    let pts: Vec<Vec3> = (0..12).map(|k| Vec3::new(-2.0 + 0.35 * k as f32, (k as f32 * 0.7).sin(), -8.0)).collect();
-    s.push_strand_uniform(&pts, [1.0, 0.8, 0.3, 0.6]);
-    let mut pass = HairPass::new(&ctx).unwrap();
-    let input = HairInput { camera: cam, width: 48, height: 48, strands: &s, background: None };
-    let seg = pass.render(&input).unwrap();
-    pass.mode = LineMode::StrandStrips;
-    let strip = pass.render(&input).unwrap();
-    assert_eq!(seg.timings.segments, 11);
-    assert_eq!(strip.timings.segments, 11);
-    let lit = |img: &Image| img.colour.iter().filter(|c| c.x > 0.0).count();
-    assert!(lit(&seg.image) > 30);
-    let differ = seg.image.colour.iter().zip(&strip.image.colour).filter(|(a, b)| a != b).count();
-    assert!(differ <= 3, "{differ} pixels differ between segments and a strip");
 }
 
 /// Deterministic hair over a sphere, like the benchmark's but smaller.
