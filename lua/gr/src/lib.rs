@@ -16,6 +16,9 @@ mod era;
 mod field;
 mod frame;
 mod gr;
+mod hair;
+mod mesh;
+mod node;
 mod progress;
 mod session;
 
