@@ -4,6 +4,8 @@
 
 mod common;
 
+use std::path::Path;
+
 use common::*;
 
 const SKIP: &str = "../shared/cs488 is absent: the course fixtures ship with the project's CI, not with clones";
@@ -19,15 +21,34 @@ const SCENES: &[(&str, &str, &str, u32, u32)] = &[
     ("a4-2015-legacy", "hier.lua", "hier.png", 256, 256),
 ];
 
-/// The image is not one flat colour: geometry and a gradient background both show.
-fn assert_not_flat(png: &Png, what: &str) {
-    let first = png.pixel(0, 0);
-    let distinct = (0..png.height)
-        .step_by(7)
-        .flat_map(|y| (0..png.width).step_by(7).map(move |x| (x, y)))
-        .filter(|&(x, y)| png.pixel(x, y) != first)
+/// The scene draws over its background: many pixels differ from what the same script
+/// renders, with the same camera, when `gr.render` is handed an empty root (the sky alone).
+/// The sky is a gradient, so counting colours alone would pass on an empty picture.
+fn assert_draws_over_background(dir: &Path, script: &str, png: &Png, what: &str) {
+    let wrapper = format!(
+        "local render = gr.render\n\
+         gr.render = function(_, file, ...) return render(gr.node('nothing'), 'background-' .. file, ...) end\n\
+         dofile('{script}')\n"
+    );
+    std::fs::write(dir.join("background-only.lua"), wrapper).unwrap();
+    let before: Vec<String> = list(dir);
+    run_ok(dir, &["--quiet", "background-only.lua"]);
+    let written: Vec<String> = list(dir).into_iter().filter(|f| !before.contains(f)).collect();
+    assert_eq!(written.len(), 1, "{what}: the background-only run wrote {written:?}");
+    let sky = Png::read(&dir.join(&written[0]));
+    assert_eq!((sky.width, sky.height), (png.width, png.height), "{what}");
+    let drawn = png
+        .rgb
+        .chunks(3)
+        .zip(sky.rgb.chunks(3))
+        .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
         .count();
-    assert!(distinct > 50, "{what} looks blank");
+    let total = (png.width * png.height) as usize;
+    assert!(drawn * 50 > total, "{what} draws nothing over its background ({drawn} of {total} pixels differ from it)");
+}
+
+fn list(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect()
 }
 
 #[test]
@@ -43,7 +64,7 @@ fn every_scene_renders_from_its_own_folder() {
         run_ok(scratch.path(), &["--quiet", script]);
         let png = Png::read(&scratch.path().join(image));
         assert_eq!((png.width, png.height), (w, h), "{folder}/{script}");
-        assert_not_flat(&png, &format!("{folder}/{script}"));
+        assert_draws_over_background(scratch.path(), script, &png, &format!("{folder}/{script}"));
     }
 }
 

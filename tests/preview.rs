@@ -57,10 +57,22 @@ return root
     run_ok(s.path(), &["--quiet", "--size", "200x200", "puppet.lua"]);
     let png = Png::read(&s.path().join("puppet.png"));
     assert_eq!((png.width, png.height), (200, 200));
-    // The camera frames the puppet: its torso is in the middle of the image.
+    // The camera frames the puppet: its torso (the default grey material) is in the middle
+    // of the image, where the sky beside it in the same row is bluish. (The sky is a
+    // vertical gradient, so comparing pixels of different rows would pass on sky alone.)
     let mid = png.pixel(100, 120);
-    let corner = png.pixel(2, 2);
-    assert_ne!(mid, corner, "the puppet should fill the middle of the preview");
+    let edge = png.pixel(2, 120);
+    let grey = |p: [u8; 3]| p.iter().max().unwrap() - p.iter().min().unwrap() <= 6;
+    assert!(grey(mid) && !grey(edge), "the torso should be grey at the middle ({mid:?}), beside the sky ({edge:?})");
+    // Its head is red, a colour the sky has nowhere.
+    let red = (0..png.height)
+        .flat_map(|y| (0..png.width).map(move |x| (x, y)))
+        .filter(|&(x, y)| {
+            let [r, g, b] = png.pixel(x, y);
+            r > g.saturating_add(80) && r > b.saturating_add(80)
+        })
+        .count();
+    assert!(red > 1000, "the red head should be drawn, found {red} red pixels");
 }
 
 #[test]
