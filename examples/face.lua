@@ -9,7 +9,8 @@
 -- The window: drag with the left mouse button over the head to turn it (an arcball; hair
 -- is drawn unlit at an eighth of its density while you drag), **Hair Lighting** renders the
 -- hair with the hair lighting model and its shadows over the rasterised head, **Ray Trace**
--- ray-traces the head and composites the lit hair; both run off the UI thread, with
+-- ray-traces the head and composites the lit hair, **Path Trace** renders the physically
+-- based picture (Chiang hair BSDF), refining on screen; all run off the UI thread, with
 -- progress and a Cancel button in the status line. File → Save image… writes what the
 -- window shows; Style picks a hairstyle; Parameters → Colour… and Length… recolour and
 -- regrow it. With no display (or --headless) the script renders each style instead.
@@ -78,12 +79,14 @@ local state = {
   turn = nil,     -- the arcball's node in it
 }
 
-local function frame(mode, density)
+-- `extra` adds frame options (a renderer and its settings) to the mode's.
+local function frame(mode, density, extra)
   state.turn:reset_transform()
   local axis, degrees = ball:rotation()
   if degrees ~= 0 then state.turn:rotate(axis, degrees) end
-  return gr.frame(state.root, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, lights,
-                  {mode = mode, density = density})
+  local options = {mode = mode, density = density}
+  for k, v in pairs(extra or {}) do options[k] = v end
+  return gr.frame(state.root, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, lights, options)
 end
 
 local function show_preview(density)
@@ -160,6 +163,13 @@ end)
 win:button('Ray Trace', function()
   win:status('ray tracing…')
   win:show(frame('raytrace'))
+end)
+
+-- The physically based picture: the path tracer refines it pass by pass on screen
+-- (1, 2, 4, ... samples per pixel up to 64) until it is done or Cancel stops it.
+win:button('Path Trace', function()
+  win:status('path tracing…')
+  win:show(frame('raytrace', nil, {renderer = 'path', samples = 64, max_depth = 8}))
 end)
 
 win:on_drag(function(dx, dy, x, y, w, h)

@@ -122,6 +122,17 @@ pub struct OutputSettings {
     pub exposure: f32,
 }
 
+impl OutputSettings {
+    /// Values written as they are: the A4 renderer's convention.
+    pub const LINEAR: OutputSettings = OutputSettings { transfer: Transfer::Linear, exposure: 0.0 };
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        OutputSettings::LINEAR
+    }
+}
+
 /// A frame's stages, found and their parameters checked.
 #[derive(Clone)]
 pub struct FramePlan {

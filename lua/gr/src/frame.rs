@@ -167,7 +167,7 @@ impl UserData for LuaFrame {
             let progress = crate::progress::TerminalProgress::new(quiet, this.0.mode.label());
             let out =
                 this.0.render(w, h, &progress).map_err(|e| crate::args::located(lua, format!("frame:render: {e}")))?;
-            Ok(LuaImage(Arc::new(out.image)))
+            Ok(LuaImage(Arc::new(out.image), this.0.plan.output))
         });
         m.add_method("mode", |_, this, ()| Ok(this.0.mode.name()));
         m.add_method("density", |_, this, ()| Ok(this.0.hair_density()));
@@ -175,16 +175,18 @@ impl UserData for LuaFrame {
     }
 }
 
-/// An engine image held by Lua: what `frame:render` returns and windows show.
+/// An engine image held by Lua: what `frame:render` returns and windows show, with how
+/// its frame asked to be written (a path-traced frame's PNG is sRGB; see `Transfer`), so
+/// `image:save` and the window's display follow the same rule as `gr.render`.
 #[derive(Clone)]
-pub struct LuaImage(pub Arc<Image>);
+pub struct LuaImage(pub Arc<Image>, pub grsh_engine::OutputSettings);
 
 impl UserData for LuaImage {
     fn add_methods<M: UserDataMethods<Self>>(m: &mut M) {
         m.add_method("width", |_, this, ()| Ok(this.0.width));
         m.add_method("height", |_, this, ()| Ok(this.0.height));
         m.add_method("save", |lua, this, path: String| {
-            let options = crate::gr::image_options(lua);
+            let options = crate::gr::frame_write_options(lua, &this.1);
             this.0.write(Path::new(&path), &options).map_err(|e| crate::args::located(lua, format!("image:save: {e}")))
         });
         // Linear RGB of one pixel (x right, y down from the top-left corner).

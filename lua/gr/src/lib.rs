@@ -24,5 +24,5 @@ mod session;
 
 pub use era::{Era, EraSetting};
 pub use frame::{Frame, FrameMode, LuaFrame, LuaImage, Rendered};
-pub use gr::{image_options, inputs, DEFAULT_PREVIEW_DENSITY};
+pub use gr::{frame_write_options, image_options, inputs, DEFAULT_PREVIEW_DENSITY};
 pub use session::{RenderRecord, RunOutcome, ScriptError, Session, SessionOptions};

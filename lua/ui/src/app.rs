@@ -38,6 +38,8 @@ struct Job {
     mode: FrameMode,
     epoch: u64,
     on_done: Option<Callback>,
+    /// How the frame's image is displayed and saved.
+    output: grsh_engine::OutputSettings,
 }
 
 /// Frames shown during the current drag, for the fps line.
@@ -167,13 +169,34 @@ impl<'w> App<'w> {
     fn submit(&mut self, req: FrameRequest, width: u32, height: u32) {
         self.next_id += 1;
         let id = self.next_id;
-        let progress = Arc::new(JobProgress::new(self.proxy.clone()));
+        let progress = Arc::new(JobProgress::new(id, self.proxy.clone()));
         let epoch = self.win.0.borrow().epoch;
         // A waiting request that the new one replaces never runs: forget it.
         let running = self.worker.running().map(|r| r.id);
         self.jobs.retain(|&jid, _| Some(jid) == running);
-        self.jobs.insert(id, Job { mode: req.frame.mode, epoch, on_done: req.on_done.clone() });
+        let output = req.frame.plan().output;
+        self.jobs.insert(id, Job { mode: req.frame.mode, epoch, on_done: req.on_done.clone(), output });
         self.worker.submit(Request { id, frame: req.frame, width, height, progress });
+    }
+
+    /// A progressive renderer finished a pass of job `id`: show the picture so far, as
+    /// long as nothing newer is on screen, and say how far it is.
+    fn refined(&mut self, id: u64, image: Image, samples: u32) {
+        let Some(job) = self.jobs.get(&id) else { return };
+        if self.win.0.borrow().epoch != job.epoch || id <= self.shown_id {
+            return;
+        }
+        let mut m = self.win.0.borrow_mut();
+        m.set_image(Arc::new(image), job.output);
+        m.status = format!("{}: {samples} samples per pixel so far", job.mode.label());
+        drop(m);
+        if self.layout.is_some() {
+            // The test hook: one line per refinement, read by the window tests.
+            eprintln!("event refined {id} {samples}");
+        }
+        if let Some(gl) = &self.gl {
+            gl.window.request_redraw();
+        }
     }
 
     /// A job came back from the render thread.
@@ -185,7 +208,7 @@ impl<'w> App<'w> {
                 let current = self.win.0.borrow().epoch == job.epoch && id > self.shown_id;
                 if current {
                     self.shown_id = id;
-                    self.win.0.borrow_mut().set_image(image.clone());
+                    self.win.0.borrow_mut().set_image(image.clone(), job.output);
                     if job.mode == FrameMode::Preview {
                         if let Some(m) = self.meter.as_mut() {
                             m.frames += 1;
@@ -195,13 +218,16 @@ impl<'w> App<'w> {
                         self.win.0.borrow_mut().status = format!("{} done in {seconds:.2} s", job.mode.label());
                     }
                     if let Some(cb) = job.on_done {
-                        if let Err(e) = cb(Arg::Image(image)) {
+                        if let Err(e) = cb(Arg::Image(image, job.output)) {
                             self.report(e);
                         }
                     }
                 }
             }
             Err(JobError::Cancelled) => {
+                if self.layout.is_some() {
+                    eprintln!("event cancelled {id}");
+                }
                 if job.mode != FrameMode::Preview {
                     self.win.0.borrow_mut().status = format!("{} cancelled", job.mode.label());
                 }
@@ -334,10 +360,10 @@ impl<'w> App<'w> {
         if let Some(render) = render {
             self.rendered_size = Some((render_gen, px.0, px.1));
             match render(px.0, px.1) {
-                Ok(img) => {
+                Ok((img, output)) => {
                     let mut m = self.win.0.borrow_mut();
                     m.epoch += 1;
-                    m.set_image(Arc::new(img));
+                    m.set_image(img, output);
                 }
                 Err(e) => self.report(e),
             }
@@ -424,6 +450,7 @@ impl ApplicationHandler<UiEvent> for App<'_> {
     fn user_event(&mut self, _event_loop: &ActiveEventLoop, event: UiEvent) {
         match event {
             UiEvent::Done { id, result } => self.finished(id, result),
+            UiEvent::Refined { id, image, samples } => self.refined(id, image, samples),
             UiEvent::Progress => {
                 if let Some(gl) = &self.gl {
                     gl.window.request_redraw();

@@ -58,7 +58,9 @@
 //! - `GRSH_UI_LAYOUT=1`: print `layout <kind> <x> <y> <w> <h> <label>` to stderr (physical pixels,
 //!   window-relative) whenever a widget's rectangle changes, so xdotool can click real widgets:
 //!   menus, items, buttons, sliders, fields, dialogs, the colour picker and its hue bar, the scene
-//!   image and area, and the status text.
+//!   image and area, and the status text; and `event refined <job> <samples>` each time a
+//!   progressive frame (the path tracer) shows a finer picture, `event cancelled <job>` when
+//!   a frame stops at the user's Cancel.
 //! - `GRSH_UI_GL=egl`: create the context through EGL rather than GLX.
 //! - `GRSH_UI_FPS=1`: print the GL API, version and renderer; redraw continuously and print
 //!   `fps <n> frame_ms <cpu ms per frame>` every second.
@@ -100,13 +102,13 @@ pub enum Arg {
         w: f32,
         h: f32,
     },
-    Image(Arc<Image>),
+    Image(Arc<Image>, grsh_engine::OutputSettings),
 }
 
 /// A callback: Rust or a wrapped Lua function. An `Err` goes to the status line.
 pub type Callback = Rc<dyn Fn(Arg) -> Result<(), String>>;
 /// Produces the scene image for a size in pixels.
-pub type RenderFn = Rc<dyn Fn(u32, u32) -> Result<Image, String>>;
+pub type RenderFn = Rc<dyn Fn(u32, u32) -> Result<(Arc<Image>, grsh_engine::OutputSettings), String>>;
 
 pub struct Slider {
     pub label: String,
@@ -154,6 +156,8 @@ pub struct Model {
     pub buttons: Vec<(String, Callback)>,
     pub status: String,
     pub image: Option<Arc<Image>>,
+    /// How `image` is displayed and saved: its frame's transfer and exposure.
+    pub image_output: grsh_engine::OutputSettings,
     /// Bumped whenever `image` changes, so the texture is re-uploaded once.
     pub image_generation: u64,
     pub render: Option<RenderFn>,
@@ -174,8 +178,11 @@ pub struct Model {
 }
 
 impl Model {
-    pub fn set_image(&mut self, image: Arc<Image>) {
+    /// Shows `image`, displayed and saved as `output` says (a path-traced image is
+    /// radiance: the window shows it sRGB-encoded, as its PNG would be).
+    pub fn set_image(&mut self, image: Arc<Image>, output: grsh_engine::OutputSettings) {
         self.image = Some(image);
+        self.image_output = output;
         self.image_generation += 1;
     }
 }

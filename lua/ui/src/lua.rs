@@ -19,7 +19,7 @@ fn lua_callback(lua: &Lua, f: Function) -> Callback {
             Arg::Colour([r, g, b]) => f.call::<()>((r, g, b)),
             Arg::Drag { dx, dy, x, y, w, h } => f.call::<()>((dx, dy, x, y, w, h)),
             Arg::Text(t) => f.call::<()>(t),
-            Arg::Image(image) => f.call::<()>(LuaImage(image)),
+            Arg::Image(image, output) => f.call::<()>(LuaImage(image, output)),
             Arg::Values(values) => {
                 // A fresh table per call; `values` keeps slider order for the Rust side.
                 let Some(lua) = weak.try_upgrade() else { return Ok(()) };
@@ -35,9 +35,9 @@ fn lua_callback(lua: &Lua, f: Function) -> Callback {
     })
 }
 
-fn image_arg(v: &Value) -> mlua::Result<Arc<Image>> {
+fn image_arg(v: &Value) -> mlua::Result<LuaImage> {
     match v {
-        Value::UserData(ud) if ud.is::<LuaImage>() => Ok(ud.borrow::<LuaImage>()?.0.clone()),
+        Value::UserData(ud) if ud.is::<LuaImage>() => Ok(ud.borrow::<LuaImage>()?.clone()),
         _ => Err(mlua::Error::runtime("expected an image (from ui.image or frame:render)")),
     }
 }
@@ -77,7 +77,7 @@ impl UserData for UiWindow {
                     let f = f.clone();
                     let render: RenderFn = Rc::new(move |w, h| {
                         let v: Value = f.call((w, h)).map_err(|e| e.to_string())?;
-                        image_arg(&v).map(|i| (*i).clone()).map_err(|e| e.to_string())
+                        image_arg(&v).map(|i| (i.0, i.1)).map_err(|e| e.to_string())
                     });
                     let mut m = this.0.borrow_mut();
                     m.render = Some(render);
@@ -99,12 +99,15 @@ impl UserData for UiWindow {
                     m.frame = None;
                     m.cancel_frames = true;
                     m.epoch += 1;
-                    m.set_image(img);
+                    m.set_image(img.0, img.1);
                 }
             }
             Ok(())
         });
-        methods.add_method("image", |_, this, ()| Ok(this.0.borrow().image.clone().map(LuaImage)));
+        methods.add_method("image", |_, this, ()| {
+            let m = this.0.borrow();
+            Ok(m.image.clone().map(|i| LuaImage(i, m.image_output)))
+        });
         methods.add_method("on_drag", |lua, this, f: Function| {
             this.0.borrow_mut().on_drag = Some(lua_callback(lua, f));
             Ok(())
@@ -158,10 +161,13 @@ impl UserData for UiWindow {
             Ok(())
         });
         methods.add_method("save", |lua, this, path: String| {
-            let img = this.0.borrow().image.clone();
+            let (img, output) = {
+                let m = this.0.borrow();
+                (m.image.clone(), m.image_output)
+            };
             match img {
                 Some(i) => i
-                    .write(Path::new(&path), &grsh_gr::image_options(lua))
+                    .write(Path::new(&path), &grsh_gr::frame_write_options(lua, &output))
                     .map_err(|e| mlua::Error::runtime(format!("win:save: {e}"))),
                 None => Err(mlua::Error::runtime("win:save: the window shows no image yet")),
             }
@@ -211,7 +217,7 @@ pub fn register(lua: &Lua) -> mlua::Result<Table> {
                     img.colour[i] = glam::Vec3::new(r, g, b);
                 }
             }
-            Ok(LuaImage(Arc::new(img)))
+            Ok(LuaImage(Arc::new(img), grsh_engine::OutputSettings::LINEAR))
         })?,
     )?;
     ui.set("arcball", lua.create_function(|_, spec: Option<Table>| arcball::new_from_lua(spec))?)?;

@@ -24,9 +24,12 @@ pub(crate) struct Interaction {
     pub cancel: bool,
 }
 
-/// The scene image as 8-bit RGB, with the same conversion as [`Image::write`] uses for a PNG.
-fn image_to_egui(image: &Image) -> ColorImage {
-    ColorImage::from_rgb([image.width as usize, image.height as usize], &image.to_rgb8())
+/// The scene image as 8-bit RGB, with the same conversion as [`Image::write`] uses for a
+/// PNG of its frame (sRGB for a path-traced frame, the course's values for the A4 one).
+fn image_to_egui(image: &Image, output: &grsh_engine::OutputSettings) -> ColorImage {
+    let options =
+        grsh_engine::image::WriteOptions { transfer: output.transfer, exposure: output.exposure, ..Default::default() };
+    ColorImage::from_rgb([image.width as usize, image.height as usize], &image.to_rgb8_with(&options))
 }
 
 /// The whole window, top to bottom, then the dialogs over the scene. `texture` is the
@@ -197,7 +200,7 @@ fn scene(ui: &mut egui::Ui, m: &Model, texture: &mut Option<(u64, TextureHandle)
         out.scene_px = Some(((avail.x * ppp).round().max(1.0) as u32, (avail.y * ppp).round().max(1.0) as u32));
         if let Some(image) = &m.image {
             if texture.as_ref().is_none_or(|(g, _)| *g != m.image_generation) {
-                let t = ui.ctx().load_texture("scene", image_to_egui(image), TextureOptions::NEAREST);
+                let t = ui.ctx().load_texture("scene", image_to_egui(image, &m.image_output), TextureOptions::NEAREST);
                 *texture = Some((m.image_generation, t));
             }
         }

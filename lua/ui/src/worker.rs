@@ -27,6 +27,8 @@ pub enum UiEvent {
     Done { id: u64, result: Result<(Image, f64), JobError> },
     /// A running job made progress worth showing.
     Progress,
+    /// A progressive renderer finished a pass: the image so far, after `samples` per pixel.
+    Refined { id: u64, image: Image, samples: u32 },
 }
 
 #[derive(Debug)]
@@ -37,6 +39,8 @@ pub enum JobError {
 
 /// A job's progress, written by the render thread and read by the status line.
 pub struct JobProgress {
+    /// The job this reports on, so the UI thread can drop refinements of stale jobs.
+    id: u64,
     phase: Mutex<String>,
     total: AtomicU64,
     done: AtomicU64,
@@ -49,8 +53,9 @@ pub struct JobProgress {
 }
 
 impl JobProgress {
-    pub fn new(proxy: EventLoopProxy<UiEvent>) -> JobProgress {
+    pub fn new(id: u64, proxy: EventLoopProxy<UiEvent>) -> JobProgress {
         JobProgress {
+            id,
             phase: Mutex::new(String::new()),
             total: AtomicU64::new(0),
             done: AtomicU64::new(0),
@@ -105,6 +110,16 @@ impl Progress for JobProgress {
     }
     fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)
+    }
+    /// Every pass goes to the window (passes double in length, so there are few), unless
+    /// the job was cancelled meanwhile.
+    fn partial(&self, image: &Image, samples: u32) {
+        if self.cancelled() {
+            return;
+        }
+        if let Ok(p) = self.proxy.lock() {
+            let _ = p.send_event(UiEvent::Refined { id: self.id, image: image.clone(), samples });
+        }
     }
 }
 
