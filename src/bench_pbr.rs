@@ -36,6 +36,7 @@ pub fn render_reference(
         height: sc.height,
         ambient: sc.ambient,
         lights: &sc.lights,
+        window: None,
     };
     let frame = render_frame(&plan, &req, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
     frame.image.write(out, &Default::default()).map_err(|e| e.to_string())?;

@@ -6,7 +6,10 @@
 
 mod bench;
 mod bench_pbr;
+mod frames;
+mod merge;
 pub mod reference;
+mod slurm;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -38,6 +41,23 @@ struct Cli {
 
     #[command(flatten)]
     render: RenderFlags,
+
+    /// Render frames FIRST to LAST (e.g. 1-240, or one frame: 17), each in a fresh Lua
+    /// state: the script reads the number with gr.frame_number(), and output names take
+    /// a frame pattern (turn-%04d.png). Several frames and a name without a pattern is
+    /// an error [default: frame 1 alone].
+    #[arg(long, value_name = "FIRST-LAST", value_parser = frames::parse_frames)]
+    frames: Option<frames::FrameRange>,
+
+    /// Render only tile I of N (rows) of every image, to a tile file beside it
+    /// (NAME.tile-I-of-N.grtile); `grsh merge` puts the tiles together into the image.
+    #[arg(long, value_name = "I/N", value_parser = grsh_engine::TileSpec::parse)]
+    tile: Option<grsh_engine::TileSpec>,
+
+    /// When every frame succeeded, write FILE: the files this run wrote, one per line
+    /// (what `grsh slurm` reads to tell done tasks from missing ones).
+    #[arg(long, value_name = "FILE", hide = true)]
+    done: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -129,6 +149,22 @@ enum Command {
     /// on the CC0 head at 512x512 — whole process and each stage (shadow cube, ray
     /// tracing, hair lighting, sort, draw, ...).
     Bench(bench::BenchArgs),
+
+    /// Put tiles together: every image whose tiles (NAME.tile-I-of-N.grtile, from
+    /// `grsh --tile I/N`) are named or lie in a named folder (searched recursively) is
+    /// written as NAME, in the format its name asks for, byte for byte the image one
+    /// process renders; then its tiles are removed (unless --keep).
+    Merge(merge::MergeArgs),
+
+    /// Render an animation on a Slurm cluster: one array task per frame and tile, then a
+    /// job that merges the tiles once every task succeeded.
+    ///
+    /// Writes two batch scripts to OUTPUT/.grsh/NAME/, submits them with sbatch (the
+    /// merge with --dependency=afterok on the array) and prints the job ids. Every task
+    /// runs in OUTPUT, which every node must see, as it must see this grsh binary, the
+    /// Embree library beside it, the script and its assets. Running it again submits
+    /// only the frames and tiles that are missing.
+    Slurm(slurm::SlurmArgs),
 }
 
 const AFTER_HELP: &str = "\
@@ -138,6 +174,11 @@ Examples:
                                  4 samples per pixel, at 1024x1024
   grsh --era legacy old.lua      force pre-2016 transform order
   grsh bench                     print the speed figures
+  grsh --frames 1-240 turn.lua   render an animation (gr.render(root, 'turn-%04d.png', ...))
+  grsh --tile 2/4 scene.lua      render the second of four bands of rows to tile files
+  grsh merge out/                put the tiles in out/ together into their images
+  grsh slurm turn.lua --frames 1-240 --tiles 4 --output /shared/turn --wait
+                                 the same on a Slurm cluster, as an array job
 
 Exit status: 0 on success, 1 when the script or a render fails, 2 on bad usage.";
 
@@ -318,49 +359,82 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         verbose: flags.verbose,
         settings,
         soft_settings,
+        ..SessionOptions::default()
     };
-    if let Some(Command::Bench(args)) = &cli.command {
-        return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS);
+    match &cli.command {
+        Some(Command::Bench(args)) => return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS),
+        Some(Command::Merge(args)) => return merge::run(args),
+        Some(Command::Slurm(args)) => return slurm::run(args, flags),
+        None => {}
     }
     let Some(script) = &cli.script else {
         return Err("no script given. Usage: grsh [OPTIONS] SCRIPT [ARGS]... (see grsh --help)".into());
     };
-    let session = Session::new(registry, options.clone()).map_err(|e| e.to_string())?;
-    // The window module, for scripts that build their own demos (examples/face.lua).
-    grsh_ui::register(session.lua()).map_err(|e| format!("cannot set up the ui module: {e}"))?;
-    match session.run_file(script, &cli.args) {
-        Ok(outcome) => {
-            if outcome.renders.is_empty() {
-                match outcome.returned_root {
-                    // An A3 "puppet" script: show it, as a preview named after the script.
-                    Some(root) => {
-                        let stem = script.file_stem().map_or("preview".into(), |s| s.to_string_lossy().into_owned());
-                        let file = PathBuf::from(format!("{stem}.png"));
-                        let (w, h) = options.size_override.unwrap_or((512, 512));
-                        if let Err(e) = session.preview_node(root, &file, w, h) {
-                            return Err(match e {
-                                ScriptError::Lua { message, .. } => message,
-                                other => other.to_string(),
-                            });
-                        }
-                    }
-                    None if !options.quiet => {
-                        eprintln!("grsh: {} made no gr.render call, so no image was written", script.display())
-                    }
-                    None => {}
+    let range = cli.frames.unwrap_or_default();
+    let mut written = Vec::new();
+    for number in range.first..=range.last {
+        let options = SessionOptions {
+            frame: grsh_gr::FrameInfo { number, first: range.first, last: range.last },
+            tile: cli.tile,
+            ..options.clone()
+        };
+        // A fresh Lua state for every frame: a frame depends on its number alone, never on
+        // what an earlier frame left behind, so any frame renders the same alone or in a run.
+        let session = Session::new(registry.clone(), options).map_err(|e| e.to_string())?;
+        // The window module, for scripts that build their own demos (examples/face.lua).
+        grsh_ui::register(session.lua()).map_err(|e| format!("cannot set up the ui module: {e}"))?;
+        let several = range.first != range.last;
+        let at = if several { format!("frame {number}: ") } else { String::new() };
+        match run_frame(&session, script, &cli.args, &session.options(), number, several) {
+            Ok(files) => written.extend(files),
+            Err(ScriptError::Lua { message, traceback }) => {
+                eprintln!("grsh: error: {at}{message}");
+                if let Some(tb) = traceback {
+                    eprintln!("{}", tb.trim_end());
                 }
+                return Ok(ExitCode::from(1));
             }
-            Ok(ExitCode::SUCCESS)
+            Err(e) => return Err(format!("{at}{e}")),
         }
-        Err(ScriptError::Lua { message, traceback }) => {
-            eprintln!("grsh: error: {message}");
-            if let Some(tb) = traceback {
-                eprintln!("{}", tb.trim_end());
-            }
-            Ok(ExitCode::from(1))
-        }
-        Err(e) => Err(e.to_string()),
     }
+    if let Some(done) = &cli.done {
+        frames::write_done(done, &written)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs the script for one frame; returns the files it wrote.
+fn run_frame(
+    session: &Session,
+    script: &std::path::Path,
+    args: &[String],
+    options: &SessionOptions,
+    number: i64,
+    several: bool,
+) -> Result<Vec<PathBuf>, ScriptError> {
+    let outcome = session.run_file(script, args)?;
+    let mut files: Vec<PathBuf> = outcome.renders.iter().map(|r| r.file.clone()).collect();
+    if outcome.renders.is_empty() {
+        match outcome.returned_root {
+            // An A3 "puppet" script: show it, as a preview named after the script.
+            Some(root) => {
+                let stem = script.file_stem().map_or("preview".into(), |s| s.to_string_lossy().into_owned());
+                let name = if several { format!("{stem}-{number:04}.png") } else { format!("{stem}.png") };
+                let (w, h) = options.size_override.unwrap_or((512, 512));
+                let file = PathBuf::from(name);
+                session.preview_node(root, &file, w, h).map_err(|e| match e {
+                    ScriptError::Lua { message, .. } => ScriptError::Lua { message, traceback: None },
+                    other => other,
+                })?;
+                files.extend(session.take_renders().into_iter().map(|r| r.file));
+            }
+            None if !options.quiet => {
+                eprintln!("grsh: {} made no gr.render call, so no image was written", script.display())
+            }
+            None => {}
+        }
+    }
+    Ok(files)
 }
 
 fn print_params(params: &[grsh_engine::ParamSpec]) {

@@ -123,6 +123,7 @@ fn render_with_threads(threads: usize, sc: &reference::ReferenceScene) -> Image 
             height: 64,
             ambient: sc.ambient,
             lights: &sc.lights,
+            window: None,
         };
         render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image
     })
@@ -157,6 +158,7 @@ fn same_seed_same_pixels_on_any_number_of_threads() {
         height: 64,
         ambient: sc.ambient,
         lights: &sc.lights,
+        window: None,
     };
     let c = render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image;
     assert!(a.colour != c.colour);

@@ -27,6 +27,7 @@ pub mod scene;
 pub mod script;
 pub mod spatial;
 pub mod strands;
+pub mod tiles;
 pub mod traits;
 
 pub use camera::Camera;
@@ -40,6 +41,7 @@ pub use plugin::{Plugin, Preset, PrimitiveContext, PrimitiveFactory, Registry};
 pub use progress::Progress;
 pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
+pub use tiles::{PixelRect, Tile, TileSpec};
 pub use strands::{read_strands, write_strands_to, StrandFormat, StrandMaterialInfo};
 pub use traits::{
     Accelerator, Collider, ColliderFactory, ColliderShape, CompositeJob, CompositeOutput, Hit, InstanceDesc,

@@ -33,6 +33,7 @@ use crate::params::{ParamSpec, ParamValue, StageParams};
 use crate::plugin::{Preset, Registry};
 use crate::progress::Progress;
 use crate::scene::{FlatInstance, FlatScene};
+use crate::tiles::PixelRect;
 use crate::traits::{
     Accelerator, CompositeJob, LightSample, LitStrands, Ray, RenderContext, RenderJob, RenderOptions, RenderStats,
     Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory, StrandCompositor, StrandPoint, StrandShader,
@@ -316,11 +317,19 @@ pub struct FrameRequest<'a> {
     pub height: u32,
     pub ambient: Vec3,
     pub lights: &'a [PointLight],
+    /// Render only these pixels of the `width` × `height` frame (a tile), or `None` for
+    /// the whole frame. The [`Rendered`] image is then the window's size, and each of its
+    /// pixels has exactly the value it has in the whole frame: renderers that can draw a
+    /// window that way ([`Renderer::renders_windows`]) draw little more than the window;
+    /// every other stage (a renderer that cannot, the strand compositor, which draws
+    /// over a whole background) works on the whole frame, which is then cropped.
+    pub window: Option<PixelRect>,
 }
 
 /// One finished frame.
 #[derive(Clone, Debug)]
 pub struct Rendered {
+    /// The frame, or its window when the request named one.
     pub image: Image,
     pub stats: RenderStats,
     /// Seconds per stage (shadows, ray tracing, hair lighting, sort, draw, ...).
@@ -400,8 +409,33 @@ pub fn strand_lights<'a>(
     })
 }
 
-/// Renders one frame the way `plan` says.
+/// Renders one frame (or the window of it that `req` names) the way `plan` says.
 pub fn render_frame(plan: &FramePlan, req: &FrameRequest<'_>, progress: &dyn Progress) -> Result<Rendered> {
+    let window = match req.window {
+        Some(w) if !w.fits(req.width, req.height) => {
+            return Err(EngineError::InvalidScene(format!(
+                "the window of {}x{} pixels at ({}, {}) does not fit the {}x{} frame",
+                w.width, w.height, w.x, w.y, req.width, req.height
+            )))
+        }
+        Some(w) if w == PixelRect::whole(req.width, req.height) => None,
+        w => w,
+    };
+    let mut out = render_whole_frame(plan, req, window, progress)?;
+    if let Some(w) = window {
+        out.image = out.image.crop(w)?;
+    }
+    Ok(out)
+}
+
+/// Renders the frame at its full size; only a renderer that [`Renderer::renders_windows`]
+/// is told the window, and may leave the pixels outside it black.
+fn render_whole_frame(
+    plan: &FramePlan,
+    req: &FrameRequest<'_>,
+    window: Option<PixelRect>,
+    progress: &dyn Progress,
+) -> Result<Rendered> {
     let job = RenderJob {
         scene: req.scene,
         camera: req.camera,
@@ -410,6 +444,7 @@ pub fn render_frame(plan: &FramePlan, req: &FrameRequest<'_>, progress: &dyn Pro
         ambient: req.ambient,
         lights: req.lights,
         options: plan.options,
+        window: window.filter(|_| plan.renderer.renders_windows()),
     };
     if let Some((compositor, compositor_params)) = &plan.compositor {
         let parts = split_hair(req.scene)?;

@@ -373,6 +373,12 @@ pub struct RenderJob<'a> {
     pub ambient: Vec3,
     pub lights: &'a [PointLight],
     pub options: RenderOptions,
+    /// Only these pixels are wanted (a tile of a larger render), or `None` for all. A
+    /// renderer that [`Renderer::renders_windows`] draws at least these pixels of the
+    /// `width` × `height` image, each with the value it has in the whole image; pixels
+    /// outside may be left black. Others never see a window: the pipeline renders them
+    /// whole and crops.
+    pub window: Option<crate::tiles::PixelRect>,
 }
 
 /// What the renderer may use.
@@ -416,6 +422,13 @@ pub trait Renderer: Send + Sync {
     /// What its pixels mean.
     fn pixel_meaning(&self) -> PixelMeaning {
         PixelMeaning::Display
+    }
+    /// Whether it honours [`RenderJob::window`]: every pixel of the window gets exactly
+    /// the value it gets when the whole image is rendered (per-pixel seeds, the same ray
+    /// batches). The default, `false`, is always correct: the pipeline renders the whole
+    /// image and crops it.
+    fn renders_windows(&self) -> bool {
+        false
     }
     fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<RenderOutput>;
 }

@@ -119,8 +119,28 @@ pub(crate) fn render_flat(
     height: u32,
     progress: &dyn Progress,
 ) -> Result<Rendered> {
-    let req =
-        FrameRequest { scene: flat, camera: view.camera, width, height, ambient: view.ambient, lights: view.lights };
+    render_flat_window(plan, flat, view, width, height, None, progress)
+}
+
+/// Renders the pixels `window` of `flat` at `width` × `height` (a tile), or all of them.
+pub(crate) fn render_flat_window(
+    plan: &FramePlan,
+    flat: &FlatScene,
+    view: &View<'_>,
+    width: u32,
+    height: u32,
+    window: Option<grsh_engine::PixelRect>,
+    progress: &dyn Progress,
+) -> Result<Rendered> {
+    let req = FrameRequest {
+        scene: flat,
+        camera: view.camera,
+        width,
+        height,
+        ambient: view.ambient,
+        lights: view.lights,
+        window,
+    };
     render_frame(plan, &req, progress)
 }
 

@@ -17,7 +17,7 @@ use mlua::{Lua, MetaMethod, MultiValue, Table, UserData, UserDataMethods, Value}
 use crate::args::{as_number, caller_location, describe, located, triple, Args};
 use crate::era::Era;
 use crate::field::{planes_constant, LuaField};
-use crate::frame::{render_flat, Frame, FrameMode, LuaFrame, View};
+use crate::frame::{Frame, FrameMode, LuaFrame, View};
 use crate::progress::TerminalProgress;
 use crate::session::{RenderRecord, SessionOptions, State};
 
@@ -75,6 +75,8 @@ const BUILTINS: &[&str] = &[
     "preview",
     "frame",
     "curves",
+    "frame_number",
+    "frame_range",
 ];
 
 pub fn register(lua: &Lua) -> mlua::Result<()> {
@@ -164,6 +166,7 @@ pub fn register(lua: &Lua) -> mlua::Result<()> {
     )?;
     gr.set("frame", lua.create_function(frame)?)?;
     crate::curves::register(lua, &gr)?;
+    crate::animation::register(lua, &gr)?;
 
     // One constructor per primitive factory that plugins registered.
     let factories: Vec<Arc<dyn PrimitiveFactory>> =
@@ -737,7 +740,7 @@ fn render_with(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>, mode
         Some(r) => r,
         None => node_arg(&a, 0)?,
     };
-    let file = a.string(o)?;
+    let file = crate::animation::output_name(lua, fname, &a.string(o)?)?;
     let (mut width, mut height) = (a.count(o + 1)?, a.count(o + 2)?);
     let (camera, ambient, lights) = view_args(lua, fname, &a, o + 3)?;
     let (settings, asked_mode) = options_arg(&a, o + 9)?;
@@ -754,10 +757,13 @@ fn render_with(lua: &Lua, fname: &str, a: MultiValue, root: Option<NodeId>, mode
     let plan = crate::frame::plan(&registry, mode, &settings, &options).map_err(fail)?;
     let progress = TerminalProgress::new(options.quiet, file.clone());
     let view = View { camera, ambient, lights: &lights };
-    let out = render_flat(&plan, &flat, &view, width, height, &progress).map_err(fail)?;
-    let path = Path::new(&file);
+    // With --tile, only this run's tile of the image, written to a tile file.
+    let window = crate::animation::window(lua, width, height).map_err(fail)?;
+    let out = crate::frame::render_flat_window(&plan, &flat, &view, width, height, window, &progress).map_err(fail)?;
     let write_start = Instant::now();
-    out.image.write(path, &frame_write_options(lua, &plan.output)).map_err(fail)?;
+    let written = crate::animation::write_output(lua, Path::new(&file), &out.image, &plan, width, height, window)
+        .map_err(fail)?;
+    let (path, file) = (written.as_path(), written.display().to_string());
     let mut stages = out.stages;
     stages.push(("write", write_start.elapsed().as_secs_f64()));
     let seconds = started.elapsed().as_secs_f64();

@@ -10,6 +10,7 @@
 //! The API contract is `LUA-API.md` (the CS488 A4 layer, both eras) plus, for each
 //! registered primitive factory, `gr.<type_name>(name, {params})`.
 
+mod animation;
 mod args;
 mod curves;
 mod era;
@@ -19,6 +20,7 @@ mod gr;
 mod progress;
 mod session;
 
+pub use animation::{expand_frame_pattern, FrameInfo};
 pub use era::{Era, EraSetting};
 pub use frame::{Frame, FrameMode, LuaFrame, LuaImage, Rendered};
 pub use gr::{image_options, inputs, DEFAULT_PREVIEW_DENSITY};

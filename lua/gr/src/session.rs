@@ -26,6 +26,10 @@ pub struct SessionOptions {
     /// Settings that apply wherever a frame's stages declare them and are dropped
     /// elsewhere (what the older flags `--shadow-resolution` and `--hair quick` mean).
     pub soft_settings: grsh_engine::FrameSettings,
+    /// The frame this session renders (`gr.frame_number()`) and the run's range.
+    pub frame: crate::FrameInfo,
+    /// Render only this tile of every image, to a tile file beside it (`--tile I/N`).
+    pub tile: Option<grsh_engine::TileSpec>,
 }
 
 impl SessionOptions {
@@ -48,6 +52,8 @@ impl Default for SessionOptions {
             verbose: false,
             settings: grsh_engine::FrameSettings::new(),
             soft_settings: grsh_engine::FrameSettings::new(),
+            frame: crate::FrameInfo::default(),
+            tile: None,
         }
     }
 }
@@ -253,6 +259,16 @@ impl Session {
             ))
         };
         run().map_err(lua_error)
+    }
+
+    /// The options the session was made with.
+    pub fn options(&self) -> SessionOptions {
+        self.lua.app_data_ref::<State>().map(|st| st.options.clone()).unwrap_or_default()
+    }
+
+    /// The renders finished since the script's run returned (a preview of its root).
+    pub fn take_renders(&self) -> Vec<RenderRecord> {
+        self.lua.app_data_mut::<State>().map(|mut st| std::mem::take(&mut st.renders)).unwrap_or_default()
     }
 
     /// The Lua state, for embedding programs that add their own modules.

@@ -62,6 +62,7 @@ fn render(flat: &FlatScene, camera: Camera, w: u32, h: u32, lights: &[PointLight
         ambient: Vec3::splat(0.2),
         lights,
         options: RenderOptions::default(),
+        window: None,
     };
     let params = grsh_engine::StageParams::default();
     let ctx = RenderContext {

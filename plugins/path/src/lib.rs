@@ -484,6 +484,10 @@ impl Renderer for PathTracer {
         PixelMeaning::Radiance
     }
 
+    fn renders_windows(&self) -> bool {
+        true
+    }
+
     fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<RenderOutput> {
         job.camera.validate().map_err(EngineError::InvalidScene)?;
         let mut image = Image::try_new(job.width, job.height)?;
@@ -511,8 +515,13 @@ impl Renderer for PathTracer {
         let spp = job.options.samples_per_pixel.max(1);
         let seed = job.options.seed;
         let (w, h) = (job.width, job.height);
-        let tiles: Vec<(u32, u32)> =
-            (0..h.div_ceil(TILE)).flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE))).collect();
+        // A window (a tile of a larger render) keeps the tiles it meets and, in them, its
+        // own pixels: every sample's random numbers come from (seed, x, y, s) alone.
+        let window = job.window.unwrap_or(grsh_engine::PixelRect::whole(w, h));
+        let tiles: Vec<(u32, u32)> = (0..h.div_ceil(TILE))
+            .flat_map(|ty| (0..w.div_ceil(TILE)).map(move |tx| (tx * TILE, ty * TILE)))
+            .filter(|&(x0, y0)| window.meets(x0, y0, TILE, TILE))
+            .collect();
 
         // Passes of 1, 1, 2, 4, ... samples, so a window sees the picture early.
         let mut passes = Vec::new();
@@ -547,6 +556,10 @@ impl Renderer for PathTracer {
                         for x in x0..x0 + tw {
                             let mut s_sum = Vec3::ZERO;
                             let mut d_min = f32::INFINITY;
+                            if !window.contains(x, y) {
+                                px.push((Vec3::ZERO, f32::INFINITY));
+                                continue;
+                            }
                             for s in first..first + n {
                                 let mut rng = Pcg::for_sample(seed, x, y, s);
                                 let fx = x as f32 + rng.next();
@@ -596,7 +609,7 @@ impl Renderer for PathTracer {
         let stats = RenderStats {
             build_seconds,
             trace_seconds: trace_start.elapsed().as_secs_f64(),
-            primary_rays: u64::from(w) * u64::from(h) * u64::from(spp),
+            primary_rays: u64::from(window.width) * u64::from(window.height) * u64::from(spp),
             shadow_rays: counts.shadow_rays,
             threads: rayon::current_num_threads(),
         };

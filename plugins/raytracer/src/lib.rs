@@ -214,6 +214,10 @@ impl Renderer for RayTracer {
         "the CS488 A4 Whitted ray tracer: Phong surfaces, shadow rays, a regular grid of samples per pixel, hair lit by the strand shader"
     }
 
+    fn renders_windows(&self) -> bool {
+        true
+    }
+
     fn render(&self, job: &RenderJob<'_>, ctx: &RenderContext<'_>) -> Result<RenderOutput> {
         job.camera.validate().map_err(EngineError::InvalidScene)?;
         let mut image = Image::try_new(job.width, job.height)?;
@@ -260,7 +264,13 @@ impl Renderer for RayTracer {
         let n = (job.options.samples_per_pixel.max(1) as f64).sqrt().floor() as u32;
         let tiles_x = job.width.div_ceil(TILE);
         let tiles_y = job.height.div_ceil(TILE);
-        let tiles: Vec<(u32, u32)> = (0..tiles_y).flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty))).collect();
+        // A window (a tile of a larger render) keeps the 32 x 32 tiles it meets, drawn
+        // whole: each tile's rays then go to the accelerator in the same batches as in
+        // the whole image, so packet tracing gives every pixel the same value.
+        let tiles: Vec<(u32, u32)> = (0..tiles_y)
+            .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
+            .filter(|&(tx, ty)| job.window.is_none_or(|w| w.meets(tx * TILE, ty * TILE, TILE, TILE)))
+            .collect();
         ctx.progress.start("ray tracing", tiles.len() as u64);
         let cancelled = AtomicBool::new(false);
 
