@@ -8,6 +8,9 @@
 #   - Embree 4: the system's when pkg-config knows `embree4` (Ubuntu 24.04, Debian
 #     trixie, Homebrew, Arch), else the copy scripts/fetch-embree.sh keeps in a cache.
 #   - Rust: must already be installed (https://rustup.rs); this script says so if not.
+#   - Slurm and munge (slurm-wlm, munge), for the test that renders an animation on a real
+#     one-node cluster (tests/slurm.rs, through scripts/slurm-one-node.sh; it fails in CI,
+#     and is skipped by name elsewhere, without them); the test runs private daemons of its own.
 #   - Pixar's usd-core (a ~30 MB wheel) in a virtual environment of its own under the
 #     cache folder, for the test that opens the .usda files grsh writes with USD itself
 #     (tests/strands_io.rs; it fails in CI, and is skipped by name elsewhere, without it).
@@ -19,7 +22,7 @@ log() { printf 'setup: %s\n' "$*" >&2; }
 need_pkgs=()
 have_pkg() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q 'install ok installed'; }
 for p in gcc g++ make pkg-config python3 python3-pip python3-venv ca-certificates libegl1 libegl-mesa0 libgl1-mesa-dri \
-         xvfb xauth libxcursor1 libxi6 libxkbcommon-x11-0 xdotool x11-apps; do
+         xvfb xauth libxcursor1 libxi6 libxkbcommon-x11-0 xdotool x11-apps slurm-wlm munge; do
   have_pkg "$p" || need_pkgs+=("$p")
 done
 # python3-pip may be provided by a pyenv/venv Python instead of Debian's package.

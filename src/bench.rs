@@ -39,7 +39,12 @@ pub enum Suite {
     /// The physically based path tracer on the Mitsuba 3 reference scenes: time and
     /// error against the references (not part of `all`).
     Pbr,
-    /// Everything but `pbr`.
+    /// The path-traced bob (the face demo's bob, `--resolution`² at `--spp`) in one
+    /// process against `--tiles` tiles as array tasks on the Slurm cluster that sbatch
+    /// reaches (SLURM_CONF; scripts/slurm-one-node.sh starts a private one-node one):
+    /// the overhead per task and the time per task (not part of `all`).
+    Cluster,
+    /// Everything but `pbr` and `cluster`.
     All,
 }
 
@@ -75,6 +80,18 @@ pub struct BenchArgs {
     /// Samples per pixel, for `pbr`.
     #[arg(long, value_name = "N", default_value_t = 64)]
     spp: u32,
+
+    /// For `cluster`: the image's width and height [default: 256; the figure is 1024].
+    #[arg(long, value_name = "N", default_value_t = 256)]
+    cluster_resolution: u32,
+
+    /// For `cluster`: samples per pixel [default: 16; the figure is 256].
+    #[arg(long, value_name = "N", default_value_t = 16)]
+    cluster_spp: u32,
+
+    /// For `cluster`: tiles, one array task each.
+    #[arg(long, value_name = "N", default_value_t = 4)]
+    tiles: u32,
 }
 
 struct Case {
@@ -319,6 +336,10 @@ pub fn run(args: &BenchArgs, registry: Arc<Registry>, base: SessionOptions) -> R
     // `all` leaves them to `grsh bench pbr`.
     if args.suite == Suite::Pbr {
         crate::bench_pbr::run(registry, args.reference.clone(), args.spp, args.runs)?;
+    }
+    // It needs a cluster, and it renders minutes of path tracing: on its own only.
+    if args.suite == Suite::Cluster {
+        crate::bench_cluster::run(&bundle, args.cluster_resolution, args.cluster_spp, args.tiles)?;
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 //! ([`main_with`]), and runs the script through a [`grsh_gr::Session`].
 
 mod bench;
+mod bench_cluster;
 mod bench_pbr;
 mod frames;
 mod merge;
@@ -372,6 +373,7 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
     };
     let range = cli.frames.unwrap_or_default();
     let mut written = Vec::new();
+    let started = std::time::Instant::now();
     for number in range.first..=range.last {
         let options = SessionOptions {
             frame: grsh_gr::FrameInfo { number, first: range.first, last: range.last },
@@ -399,6 +401,19 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
     }
     if let Some(done) = &cli.done {
         frames::write_done(done, &written)?;
+    }
+    // The run's own time, which a cluster task's log keeps (`grsh bench cluster` reads it).
+    if !flags.quiet && (cli.frames.is_some() || cli.tile.is_some()) {
+        let n = range.len();
+        let what = match cli.tile {
+            Some(t) => format!(", tile {t}"),
+            None => String::new(),
+        };
+        eprintln!(
+            "grsh: rendered {n} frame{}{what} in {:.3} s",
+            if n == 1 { "" } else { "s" },
+            started.elapsed().as_secs_f64()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -310,13 +310,17 @@ fn any_queued(jobs: &[String]) -> bool {
     }
 }
 
-/// The last `n` lines of a log, indented, or why there is none.
+/// The end of a log, indented: from its last `grsh: error` line (the message, then some
+/// of the traceback), else its last `n` lines; or why there is none.
 fn log_tail(path: &Path, n: usize) -> String {
     match std::fs::read_to_string(path) {
         Ok(t) => {
             let lines: Vec<&str> = t.lines().collect();
-            let from = lines.len().saturating_sub(n);
-            lines[from..].iter().map(|l| format!("    {l}")).collect::<Vec<_>>().join("\n")
+            let from = lines
+                .iter()
+                .rposition(|l| l.starts_with("grsh: error"))
+                .unwrap_or(lines.len().saturating_sub(n));
+            lines[from..].iter().take(n).map(|l| format!("    {l}")).collect::<Vec<_>>().join("\n")
         }
         Err(e) => format!("    (no log at {}: {e})", path.display()),
     }
