@@ -122,7 +122,9 @@ pub fn run(bundle: &Bundle, size: u32, spp: u32, tiles: u32) -> Result<(), Strin
         let mean = sum / tasks.len() as f64;
         let max = tasks.iter().cloned().fold(0.0, f64::max);
         let min = tasks.iter().cloned().fold(f64::INFINITY, f64::min);
-        println!("time per task, inside the task (hair growth + its tile, 1 thread): mean {mean:.2} s, {min:.2}-{max:.2} s");
+        println!(
+            "time per task, inside the task (hair growth + its tile, 1 thread): mean {mean:.2} s, {min:.2}-{max:.2} s"
+        );
         // What the cluster spent beyond rendering, per task, in CPU-seconds: the wall
         // time times the CPUs that ran tasks, less the tasks' own time.
         let slots = cpus.min(tiles as usize) as f64;

@@ -316,10 +316,8 @@ fn log_tail(path: &Path, n: usize) -> String {
     match std::fs::read_to_string(path) {
         Ok(t) => {
             let lines: Vec<&str> = t.lines().collect();
-            let from = lines
-                .iter()
-                .rposition(|l| l.starts_with("grsh: error"))
-                .unwrap_or(lines.len().saturating_sub(n));
+            let from =
+                lines.iter().rposition(|l| l.starts_with("grsh: error")).unwrap_or(lines.len().saturating_sub(n));
             lines[from..].iter().take(n).map(|l| format!("    {l}")).collect::<Vec<_>>().join("\n")
         }
         Err(e) => format!("    (no log at {}: {e})", path.display()),
@@ -392,7 +390,11 @@ pub fn run(args: &SlurmArgs, flags: &RenderFlags) -> Result<ExitCode, String> {
         if needs_merge {
             println!("\n# {}", merge_path.display());
             print!("{}", plan.merge_script()?);
-            let dep = if missing.is_empty() { String::new() } else { " --dependency=afterok:<array job id> --kill-on-invalid-dep=yes".into() };
+            let dep = if missing.is_empty() {
+                String::new()
+            } else {
+                " --dependency=afterok:<array job id> --kill-on-invalid-dep=yes".into()
+            };
             println!("# submit: sbatch --parsable{extra}{dep} {}", merge_path.display());
         }
         return Ok(ExitCode::SUCCESS);

@@ -54,7 +54,8 @@ fn one_process_equals_merged_tiles(renderer: &str, ext: &str) {
         let tile = format!("{i}/4");
         run_ok(&tiles, &["--quiet", "--frames", "1-4", "--tile", &tile, "../anim.lua"]);
     }
-    let written: Vec<String> = std::fs::read_dir(&tiles).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let written: Vec<String> =
+        std::fs::read_dir(&tiles).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert_eq!(written.len(), 16, "4 frames x 4 tiles: {written:?}");
     assert!(written.iter().all(|n| n.ends_with(".grtile")), "tiles only, no images yet: {written:?}");
     run_ok(&tiles, &["merge", "--quiet", "."]);
@@ -67,7 +68,11 @@ fn one_process_equals_merged_tiles(renderer: &str, ext: &str) {
         distinct.insert(a);
     }
     assert_eq!(distinct.len(), 4, "{renderer}: the frames should differ from each other");
-    let left: Vec<String> = std::fs::read_dir(&tiles).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).filter(|n| n.ends_with(".grtile")).collect();
+    let left: Vec<String> = std::fs::read_dir(&tiles)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".grtile"))
+        .collect();
     assert!(left.is_empty(), "merge removes the tiles it used: {left:?}");
 }
 
@@ -96,7 +101,10 @@ fn path_tracer_png_tiles_merge_byte_identical() {
     for i in 1..=3 {
         run_ok(s.path(), &["--quiet", "--tile", &format!("{i}/3"), "a.lua"]);
     }
-    run_ok(s.path(), &["merge", "--quiet", "p.png.tile-1-of-3.grtile", "p.png.tile-2-of-3.grtile", "p.png.tile-3-of-3.grtile"]);
+    run_ok(
+        s.path(),
+        &["merge", "--quiet", "p.png.tile-1-of-3.grtile", "p.png.tile-2-of-3.grtile", "p.png.tile-3-of-3.grtile"],
+    );
     assert!(read(&s.path().join("p.png")) == read(&s.path().join("whole.png")));
 }
 
@@ -171,8 +179,23 @@ fn slurm_dry_run_shows_the_array_and_the_dependency() {
     let out = run_ok(
         s.path(),
         &[
-            "slurm", "anim.lua", "--frames", "1-240", "--tiles", "4", "--partition", "render", "--time", "1:00:00",
-            "--output", "out", "--dry-run", "--renderer", "path", "-s", "16",
+            "slurm",
+            "anim.lua",
+            "--frames",
+            "1-240",
+            "--tiles",
+            "4",
+            "--partition",
+            "render",
+            "--time",
+            "1:00:00",
+            "--output",
+            "out",
+            "--dry-run",
+            "--renderer",
+            "path",
+            "-s",
+            "16",
         ],
     );
     let text = String::from_utf8_lossy(&out.stdout);

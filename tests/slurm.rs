@@ -60,7 +60,8 @@ impl Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        let _ = Command::new("bash").arg(project().join("scripts/slurm-one-node.sh")).arg("stop").arg(&self.dir).status();
+        let _ =
+            Command::new("bash").arg(project().join("scripts/slurm-one-node.sh")).arg("stop").arg(&self.dir).status();
     }
 }
 
@@ -69,7 +70,8 @@ fn missing_slurm() -> Option<String> {
     let found = |tool: &str| {
         ["/usr/sbin", "/usr/bin", "/usr/local/sbin", "/usr/local/bin"].iter().any(|d| Path::new(d).join(tool).is_file())
     };
-    let absent: Vec<&str> = ["munged", "slurmctld", "slurmd", "sbatch", "squeue"].into_iter().filter(|t| !found(t)).collect();
+    let absent: Vec<&str> =
+        ["munged", "slurmctld", "slurmd", "sbatch", "squeue"].into_iter().filter(|t| !found(t)).collect();
     if !absent.is_empty() {
         return Some(format!(
             "Slurm is not installed ({} missing; scripts/setup.sh installs the Debian packages slurm-wlm and munge)",
@@ -144,7 +146,11 @@ fn slurm_array_job_merges_to_the_one_process_frames() {
     // A frame that fails is reported by task, frame and tile, with its log, and the run
     // exits 1; the merge does not run.
     std::fs::create_dir_all(s.path().join("bad")).unwrap();
-    let out = slurm(&s, &cluster.conf, &["anim.lua", "--frames", "1-2", "--tiles", "2", "--output", "bad", "--wait", "--", "2"]);
+    let out = slurm(
+        &s,
+        &cluster.conf,
+        &["anim.lua", "--frames", "1-2", "--tiles", "2", "--output", "bad", "--wait", "--", "2"],
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("task 2 of grsh-anim") && stderr.contains("frame 2, tile 1 of 2"), "{stderr}");

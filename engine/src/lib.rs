@@ -41,8 +41,8 @@ pub use plugin::{Plugin, Preset, PrimitiveContext, PrimitiveFactory, Registry};
 pub use progress::Progress;
 pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
-pub use tiles::{PixelRect, Tile, TileSpec};
 pub use strands::{read_strands, write_strands_to, StrandFormat, StrandMaterialInfo};
+pub use tiles::{PixelRect, Tile, TileSpec};
 pub use traits::{
     Accelerator, Collider, ColliderFactory, ColliderShape, CompositeJob, CompositeOutput, Hit, InstanceDesc,
     LightSample, LitStrands, PixelMeaning, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput,

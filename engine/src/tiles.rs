@@ -258,14 +258,20 @@ impl Tile {
             }
             fields.push((k, v));
         }
-        let get = |k: &str| fields.iter().find(|(f, _)| *f == k).map(|(_, v)| *v).ok_or_else(|| bad(format!("the header has no `{k}`")));
+        let get = |k: &str| {
+            fields.iter().find(|(f, _)| *f == k).map(|(_, v)| *v).ok_or_else(|| bad(format!("the header has no `{k}`")))
+        };
         for (k, _) in &fields {
             if !["output", "image", "window", "tile", "frame", "samples", "transfer", "exposure"].contains(k) {
                 return Err(bad(format!("unknown header line `{k}` (a newer grsh's tile?)")));
             }
         }
         let numbers = |k: &str, n: usize| -> Result<Vec<u32>> {
-            let v: Vec<u32> = get(k)?.split(' ').map(|t| t.parse::<u32>()).collect::<std::result::Result<_, _>>().map_err(|_| bad(format!("`{k}` is not {n} whole numbers")))?;
+            let v: Vec<u32> = get(k)?
+                .split(' ')
+                .map(|t| t.parse::<u32>())
+                .collect::<std::result::Result<_, _>>()
+                .map_err(|_| bad(format!("`{k}` is not {n} whole numbers")))?;
             if v.len() != n {
                 return Err(bad(format!("`{k}` is not {n} whole numbers")));
             }
@@ -401,7 +407,8 @@ pub fn merge_tiles(tiles: &[(PathBuf, Tile)]) -> Result<(Image, WriteOptions)> {
         let (x, y) = (i as u32 % image.width, i as u32 / image.width);
         return Err(bad(format!("the tiles of {} leave pixel ({x}, {y}) uncovered", first.output_name)));
     }
-    let options = WriteOptions { transfer: first.output.transfer, exposure: first.output.exposure, protect: Vec::new() };
+    let options =
+        WriteOptions { transfer: first.output.transfer, exposure: first.output.exposure, protect: Vec::new() };
     Ok((image, options))
 }
 
@@ -476,8 +483,10 @@ mod tests {
             tiles.push((p, back));
         }
         let (merged, opts) = merge_tiles(&tiles).unwrap();
-        assert_eq!(merged.colour.iter().map(|c| c.to_array().map(f32::to_bits)).collect::<Vec<_>>(),
-                   whole.colour.iter().map(|c| c.to_array().map(f32::to_bits)).collect::<Vec<_>>());
+        assert_eq!(
+            merged.colour.iter().map(|c| c.to_array().map(f32::to_bits)).collect::<Vec<_>>(),
+            whole.colour.iter().map(|c| c.to_array().map(f32::to_bits)).collect::<Vec<_>>()
+        );
         assert_eq!(opts.exposure, 0.1);
         let e = merge_tiles(&tiles[..2]).unwrap_err();
         assert!(e.to_string().contains("tile 3 of 3 is missing"), "{e}");
