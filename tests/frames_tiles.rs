@@ -52,7 +52,9 @@ fn one_process_equals_merged_tiles(renderer: &str, ext: &str) {
     run_ok(&one, &["--quiet", "--frames", "1-4", "../anim.lua"]);
     for i in 1..=4 {
         let tile = format!("{i}/4");
-        run_ok(&tiles, &["--quiet", "--frames", "1-4", "--tile", &tile, "../anim.lua"]);
+        // One thread for the tiles, every core for the whole frames: the pixels may not
+        // depend on the thread count either.
+        run_ok(&tiles, &["--quiet", "-j", "1", "--frames", "1-4", "--tile", &tile, "../anim.lua"]);
     }
     let written: Vec<String> =
         std::fs::read_dir(&tiles).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();

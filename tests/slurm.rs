@@ -27,9 +27,12 @@ root:add_child(ball)
 local box = gr.nh_box('box', {-1.6 + 0.4 * f, -1.2, 0.5}, 0.6)
 box:set_material(gr.material({0.2, 0.6, 0.3}, {0.2, 0.2, 0.2}, 10))
 root:add_child(box)
+local tuft = gr.hair('tuft', {centre = {0, 0, -1}, radii = {1.2, 1.2, 1.2}, density = 40, segments = 4,
+                              length = 0.3 + 0.1 * f, force = {0.5 * f, -1, 0}, colour = {0.9, 0.8, 0.2}})
+root:add_child(tuft)
 local light = gr.light({3, 4, 5}, {0.9, 0.9, 0.9}, {1, 0, 0})
 gr.render(root, 'f-%04d.png', 40, 36, {0, 0, 6}, {0, 0, -1}, {0, 1, 0}, 40, {0.3, 0.3, 0.3}, {light},
-          {renderer = 'path', samples = 4})
+          {renderer = arg[2] or 'path', samples = 4})
 "#;
 
 /// The cluster this test started; stopped when dropped, by the pids it recorded.
@@ -142,6 +145,24 @@ fn slurm_array_job_merges_to_the_one_process_frames() {
     let out = slurm(&s, &cluster.conf, &args);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(std::fs::read(one.join("f-0003.png")).unwrap() == std::fs::read(s.path().join("out/f-0003.png")).unwrap());
+
+    // The hybrid hair renderer too (its GL strand pass runs headless inside the tasks).
+    let hybrid = s.path().join("hybrid-one");
+    std::fs::create_dir_all(&hybrid).unwrap();
+    run_ok(&hybrid, &["--quiet", "--frames", "1-2", "../anim.lua", "-1", "hybrid"]);
+    std::fs::create_dir_all(s.path().join("hy")).unwrap();
+    let out = slurm(
+        &s,
+        &cluster.conf,
+        &["anim.lua", "--frames", "1-2", "--tiles", "2", "--output", "hy", "--wait", "--", "-1", "hybrid"],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for name in ["f-0001.png", "f-0002.png"] {
+        assert!(
+            std::fs::read(hybrid.join(name)).unwrap() == std::fs::read(s.path().join("hy").join(name)).unwrap(),
+            "hybrid {name} from the cluster differs from the one-process frame"
+        );
+    }
 
     // A frame that fails is reported by task, frame and tile, with its log, and the run
     // exits 1; the merge does not run.
