@@ -27,6 +27,7 @@ pub mod scene;
 pub mod script;
 pub mod spatial;
 pub mod strands;
+pub mod tiles;
 pub mod traits;
 
 pub use camera::Camera;
@@ -41,6 +42,7 @@ pub use progress::Progress;
 pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformOrder};
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
 pub use strands::{read_strands, write_strands_to, StrandFormat, StrandMaterialInfo};
+pub use tiles::{PixelRect, Tile, TileSpec};
 pub use traits::{
     Accelerator, Collider, ColliderFactory, ColliderShape, CompositeJob, CompositeOutput, Hit, InstanceDesc,
     LightSample, LitStrands, PixelMeaning, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput,
