@@ -73,4 +73,19 @@ fn path_traced_exr_is_linear_radiance_and_png_is_its_srgb_encoding() {
     }
     assert!(worst <= 1, "the PNG differs from the sRGB encoding of the EXR by up to {worst} levels");
     assert_eq!(png.pixel(0, 0), [203, 203, 203]);
+
+    // image:save of the same frame through gr.frame follows the same rule.
+    scratch.write(
+        "save.lua",
+        "local root = gr.node('root')\n\
+         local s = gr.sphere('s')\n\
+         s:set_material(gr.material({0.5, 0.5, 0.5}, {0, 0, 0}, 0))\n\
+         root:add_child(s)\n\
+         local f = gr.frame(root, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 30, {0.6, 0.6, 0.6}, {},\n\
+                            {renderer = 'path', samples = 64, seed = 3})\n\
+         f:render(48, 48):save('saved.png')\n",
+    );
+    run_ok(scratch.path(), &["--quiet", "save.lua"]);
+    let saved = Png::read(&scratch.path().join("saved.png"));
+    assert_eq!(saved.rgb, png.rgb, "image:save of a path-traced frame differs from gr.render's PNG of it");
 }
