@@ -6,6 +6,7 @@
 
 mod bench;
 mod bench_pbr;
+mod interrupt;
 pub mod reference;
 
 use std::path::PathBuf;
@@ -97,6 +98,23 @@ struct RenderFlags {
     #[arg(short, long, global = true)]
     verbose: bool,
 
+    /// Run an untrusted script: no `io`, `os` only for time and date, no loading of
+    /// files or C modules but `require` beside the script, and files written only inside
+    /// the script's folder (`gr.sandboxed()` says true).
+    #[arg(long, global = true)]
+    sandbox: bool,
+
+    /// Stop the script after SECONDS of wall time, with an error naming the Lua function
+    /// that was running (a render still going is stopped a second later).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_seconds, global = true)]
+    time_limit: Option<f64>,
+
+    /// Memory the script may use: Lua's own allocations, and the estimate checked before
+    /// each big allocation (a size like 512M or 4G; K, M, G and T are powers of 1024)
+    /// [default: half the physical memory].
+    #[arg(long, value_name = "SIZE", value_parser = parse_memory, global = true)]
+    memory_limit: Option<u64>,
+
     /// List the registered plugins, the primitive types they add to `gr`, and every
     /// frame stage (renderers, shadow providers, strand shaders, compositors, presets)
     /// with its parameters, then exit.
@@ -147,6 +165,45 @@ fn parse_samples(s: &str) -> Result<u32, String> {
         return Err("samples must be at least 1".into());
     }
     Ok(n)
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= 1e9 => Ok(x),
+        _ => Err(format!("`{}` is not a number of seconds above 0", short(s))),
+    }
+}
+
+/// `4G`, `512M`, `100K`, `123` (bytes); the suffixes are powers of 1024.
+fn parse_memory(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (digits, unit) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => (&t[..i], c.to_ascii_uppercase()),
+        _ => (t, 'B'),
+    };
+    let shift = match unit {
+        'B' => 0,
+        'K' => 10,
+        'M' => 20,
+        'G' => 30,
+        'T' => 40,
+        _ => return Err(format!("`{}` is not a size: use a number with K, M, G or T, e.g. 4G", short(s))),
+    };
+    match digits.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x * ((1u64 << shift) as f64) < 1.8e19 => {
+            Ok((x * (1u64 << shift) as f64) as u64)
+        }
+        _ => Err(format!("`{}` is not a size: use a number with K, M, G or T, e.g. 4G", short(s))),
+    }
+}
+
+/// A command-line value cut to 40 characters for an error message.
+fn short(s: &str) -> String {
+    if s.chars().count() > 40 {
+        format!("{}...", s.chars().take(40).collect::<String>())
+    } else {
+        s.to_string()
+    }
 }
 
 fn parse_hair(s: &str) -> Result<HairLevel, String> {
@@ -257,6 +314,9 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
 /// adds a plugin in one line, `grsh::main_with(|r| r.add(MyPlugin).map(drop))`.
 pub fn main_with(extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = interrupt::install() {
+        eprintln!("grsh: warning: cannot watch for Ctrl-C (an interrupted write may leave a temporary file): {e}");
+    }
     match run(cli, extra) {
         Ok(code) => code,
         Err(message) => {
@@ -318,6 +378,10 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         verbose: flags.verbose,
         settings,
         soft_settings,
+        sandbox: flags.sandbox,
+        time_limit: flags.time_limit,
+        lua_memory_limit: flags.memory_limit.map(|b| usize::try_from(b).unwrap_or(usize::MAX)),
+        ..Default::default()
     };
     if let Some(Command::Bench(args)) = &cli.command {
         return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS);
@@ -325,6 +389,9 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
     let Some(script) = &cli.script else {
         return Err("no script given. Usage: grsh [OPTIONS] SCRIPT [ARGS]... (see grsh --help)".into());
     };
+    if let Some(seconds) = flags.time_limit {
+        interrupt::watchdog(seconds, script);
+    }
     let session = Session::new(registry, options.clone()).map_err(|e| e.to_string())?;
     // The window module, for scripts that build their own demos (examples/face.lua).
     grsh_ui::register(session.lua()).map_err(|e| format!("cannot set up the ui module: {e}"))?;

@@ -33,9 +33,13 @@
 //!   removes the temporary file; the old file is untouched.
 //! - **Interrupts.** Every temporary file in flight is listed in a process-wide registry;
 //!   [`remove_temporaries`] deletes them all. The engine installs no signal handler: a
-//!   binary that wants its SIGINT/SIGTERM to leave no `.tmp` behind calls it from its
-//!   handler (on a normal thread, as `ctrlc`-style handlers run, since it takes a lock)
-//!   and then exits. A write whose temporary was removed fails rather than renaming.
+//!   binary that wants its SIGINT/SIGTERM to leave no `.tmp` behind calls
+//!   [`remove_temporaries_before_exit`] from its handler (on a normal thread, as
+//!   `ctrlc`-style handlers run, since it takes a lock) and then exits; the `grsh` binary
+//!   does this (its `interrupt` module). A write whose temporary was removed fails rather
+//!   than renaming.
+//! - **Sandbox.** When [`restrict_to_folder`] has been called (`grsh --sandbox`), every
+//!   write whose target, after following links, is not inside that folder is refused.
 //!
 //! Errors are [`EngineError::FileWrite`], whose message says in plain words what is wrong.
 
@@ -82,6 +86,56 @@ fn remove_temporaries_where(pick: impl Fn(&Path) -> bool) -> usize {
     removed
 }
 
+/// Deletes every temporary file in flight, like [`remove_temporaries`], and then keeps
+/// the registry locked for the rest of the process's life, so that no other thread can
+/// start a new temporary file between this call and the exit that must follow it. For
+/// the signal handler of a binary that exits right after; any write that another thread
+/// starts from now on blocks until the process ends.
+pub fn remove_temporaries_before_exit() -> usize {
+    let mut list = registry();
+    let mut removed = 0;
+    for p in list.drain(..) {
+        if fs::remove_file(&p).is_ok() {
+            removed += 1;
+        }
+    }
+    // Leaking the guard is the point: the lock is never released.
+    std::mem::forget(list);
+    removed
+}
+
+/// The only folder writes may go to, once set by [`restrict_to_folder`].
+static WRITE_ROOT: Mutex<Option<PathBuf>> = Mutex::new(None);
+
+/// Limits every later [`write_atomically`] in this process to files inside `folder` (or
+/// its subfolders), judged after following symbolic links, so that a link in the folder
+/// cannot lead a write outside it. For `grsh --sandbox`; it cannot be undone.
+pub fn restrict_to_folder(folder: &Path) -> Result<()> {
+    let root = fs::canonicalize(folder).map_err(|e| EngineError::FileWrite {
+        path: folder.to_path_buf(),
+        message: format!("cannot use it as the output folder: {e}"),
+    })?;
+    *WRITE_ROOT.lock().unwrap_or_else(|e| e.into_inner()) = Some(root);
+    Ok(())
+}
+
+/// Refuses `target` (link-resolved, in the existing folder `dir`) when writes are
+/// restricted to a folder that does not hold it.
+fn check_write_root(dir: &Path) -> Result<(), String> {
+    let root = WRITE_ROOT.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    let Some(root) = root else { return Ok(()) };
+    let real = fs::canonicalize(dir).map_err(|e| format!("cannot resolve the folder {}: {e}", dir.display()))?;
+    if real.starts_with(&root) {
+        Ok(())
+    } else {
+        Err(format!(
+            "it is outside the output folder {} (the sandbox writes only there; the file would go to {})",
+            root.display(),
+            real.display()
+        ))
+    }
+}
+
 /// The temporary files being written now (for diagnostics and tests).
 pub fn temporaries() -> Vec<PathBuf> {
     registry().clone()
@@ -111,6 +165,7 @@ pub fn write_atomically(
         }
         Err(e) => return Err(err(format!("cannot use the folder {}: {e}", dir.display()))),
     }
+    check_write_root(&dir).map_err(err)?;
     let existing = check_target(path, &target, protect).map_err(err)?;
 
     let (tmp, file) = create_temporary(&dir, &name, random_suffix)

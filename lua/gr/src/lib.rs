@@ -17,6 +17,7 @@ mod field;
 mod frame;
 mod gr;
 mod progress;
+mod sandbox;
 mod session;
 
 pub use era::{Era, EraSetting};

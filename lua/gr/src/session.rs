@@ -26,6 +26,13 @@ pub struct SessionOptions {
     /// Settings that apply wherever a frame's stages declare them and are dropped
     /// elsewhere (what the older flags `--shadow-resolution` and `--hair quick` mean).
     pub soft_settings: grsh_engine::FrameSettings,
+    /// `--sandbox`: safe libraries only, writes only in the script's folder (see
+    /// `sandbox.rs`).
+    pub sandbox: bool,
+    /// `--time-limit`: seconds of Lua running before the script is stopped.
+    pub time_limit: Option<f64>,
+    /// Bytes the Lua state may allocate (strings, tables, closures); `None`: no limit.
+    pub lua_memory_limit: Option<usize>,
 }
 
 impl SessionOptions {
@@ -48,6 +55,9 @@ impl Default for SessionOptions {
             verbose: false,
             settings: grsh_engine::FrameSettings::new(),
             soft_settings: grsh_engine::FrameSettings::new(),
+            sandbox: false,
+            time_limit: None,
+            lua_memory_limit: None,
         }
     }
 }
@@ -109,6 +119,7 @@ impl Session {
     pub fn new(registry: Arc<Registry>, options: SessionOptions) -> Result<Session, ScriptError> {
         let lua =
             Lua::new_with(StdLib::ALL_SAFE, LuaOptions::default()).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let memory_limit = options.lua_memory_limit;
         lua.set_app_data(State {
             graph: SceneGraph::new(),
             era: EraTracker::new(options.era),
@@ -119,6 +130,15 @@ impl Session {
             inputs: Vec::new(),
         });
         gr::register(&lua).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let setup = || -> mlua::Result<()> {
+            crate::sandbox::text_only(&lua)?;
+            crate::sandbox::register(&lua, &lua.globals().get::<mlua::Table>("gr")?)?;
+            if let Some(bytes) = memory_limit {
+                lua.set_memory_limit(bytes)?;
+            }
+            Ok(())
+        };
+        setup().map_err(|e| ScriptError::Setup(e.to_string()))?;
         Ok(Session { lua })
     }
 
@@ -133,6 +153,14 @@ impl Session {
             _ => PathBuf::from("."),
         };
         self.prepare(path, &dir, args).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let (sandbox, time_limit) =
+            self.lua.app_data_ref::<State>().map_or((false, None), |st| (st.options.sandbox, st.options.time_limit));
+        if sandbox {
+            crate::sandbox::confine(&self.lua, &dir).map_err(ScriptError::Setup)?;
+        }
+        if let Some(seconds) = time_limit {
+            crate::sandbox::limit_time(&self.lua, seconds).map_err(ScriptError::Setup)?;
+        }
         if let Some(mut st) = self.lua.app_data_mut::<State>() {
             st.script_dir = dir;
             st.inputs.push(path.to_path_buf());
@@ -150,9 +178,21 @@ impl Session {
         } else {
             &source
         };
+        // Lua's bytecode loader trusts its input (mutated bytecode crashes), so scripts are
+        // text only; Lua tells a binary chunk by its first byte, ESC.
+        if body.first() == Some(&0x1b) {
+            return Err(ScriptError::Lua {
+                message: format!(
+                    "{}: binary (precompiled) Lua chunks are refused; grsh runs Lua source text only",
+                    path.display()
+                ),
+                traceback: None,
+            });
+        }
         let result = self
             .lua
             .load(body)
+            .set_mode(mlua::chunk::ChunkMode::Text)
             .set_name(format!("@{}", path.display()))
             .call::<MultiValue>(MultiValue::from_iter(argv));
         let returned = result.map_err(lua_error)?;

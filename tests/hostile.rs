@@ -1,0 +1,254 @@
+//! Hostile and careless input (issue 15): interrupted writes, binary chunks, the
+//! sandbox, the time limit, numbers that do not fit, memory budgets. Each test
+//! reproduces what a careless or hostile user did and checks the error, the exit status
+//! and that nothing outside the output changed.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{grsh, run_fail, run_ok, Scratch};
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Files whose names end in `.tmp`, anywhere in `dir` (not recursively).
+fn temporaries(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect()
+}
+
+/// A groom big enough that writing it as Mitsuba text takes a while (about two million
+/// points), so that a signal can arrive during the write.
+const BIG_GROOM: &str =
+    "hair = gr.hair('hair', {radii = {1, 1, 1}, density = 60000, segments = 24, length = 0.5, seed = 1})\n";
+
+fn interrupt_during_write_strands(signal: &str) {
+    let s = Scratch::new(&format!("sig-{signal}"));
+    let target = s.write("big.txt", "the old file\n");
+    s.write("big.lua", &format!("{BIG_GROOM}hair:write_strands('big.txt')\nprint('wrote')\n"));
+    let mut child = grsh()
+        .current_dir(s.path())
+        .args(["-q", "big.lua"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for the temporary file to appear: the write is in flight.
+    let start = Instant::now();
+    let mut seen = false;
+    while start.elapsed() < Duration::from_secs(120) {
+        if !temporaries(s.path()).is_empty() {
+            seen = true;
+            break;
+        }
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert!(seen, "grsh finished or took too long before its temporary file appeared");
+    let killed = Command::new("kill").args([&format!("-{signal}"), &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    use std::os::unix::process::ExitStatusExt;
+    let expected = if signal == "INT" { 2 } else { 15 };
+    assert_eq!(
+        out.status.signal(),
+        Some(expected),
+        "grsh should die of SIG{signal}: {:?} {}",
+        out.status,
+        stderr(&out)
+    );
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("wrote"), "the write finished before the signal");
+    assert_eq!(temporaries(s.path()), Vec::<String>::new(), "a temporary file was left behind");
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "the old file\n", "the target was changed");
+}
+
+#[test]
+fn sigint_during_write_strands_leaves_no_temporary_and_the_old_file() {
+    interrupt_during_write_strands("INT");
+}
+
+#[test]
+fn sigterm_during_write_strands_leaves_no_temporary_and_the_old_file() {
+    interrupt_during_write_strands("TERM");
+}
+
+/// Writes `bytecode.luac` (a precompiled chunk that returns 42) and `bytemod.lua` (the
+/// same bytes under a module's name) with grsh itself, outside any sandbox.
+fn make_bytecode(s: &Scratch) {
+    s.write(
+        "dump.lua",
+        "local f = assert(io.open('bytecode.luac', 'wb'))\n\
+         f:write(string.dump(function() return 42 end))\n\
+         f:close()\n\
+         local g = assert(io.open('bytemod.lua', 'wb'))\n\
+         g:write(string.dump(function() return {answer = 42} end))\n\
+         g:close()\n",
+    );
+    run_ok(s.path(), &["-q", "dump.lua"]);
+    assert!(std::fs::read(s.path().join("bytecode.luac")).unwrap().starts_with(b"\x1bLua"));
+}
+
+#[test]
+fn a_precompiled_script_is_refused() {
+    let s = Scratch::new("bytecode-script");
+    make_bytecode(&s);
+    let err = run_fail(s.path(), &["bytecode.luac"]);
+    assert!(err.contains("bytecode.luac") && err.contains("binary (precompiled) Lua chunks are refused"), "{err}");
+    // Mutated bytecode, which crashed Lua's loader, is refused the same way.
+    let mut bytes = std::fs::read(s.path().join("bytecode.luac")).unwrap();
+    for b in bytes.iter_mut().skip(20).step_by(3) {
+        *b ^= 0x5a;
+    }
+    std::fs::write(s.path().join("mutated.luac"), bytes).unwrap();
+    let err = run_fail(s.path(), &["mutated.luac"]);
+    assert!(err.contains("mutated.luac") && err.contains("refused"), "{err}");
+}
+
+#[test]
+fn binary_chunks_are_refused_by_load_loadfile_dofile_and_require() {
+    let s = Scratch::new("bytecode-load");
+    make_bytecode(&s);
+    s.write(
+        "loads.lua",
+        r#"
+local dumped = string.dump(function() return 1 end)
+local f, e = load(dumped, 'dumped', 'b')
+assert(f == nil and e:find('chunk "dumped": binary %(precompiled%) Lua chunks are refused'), tostring(e))
+f, e = load(dumped)
+assert(f == nil and e:find('binary %(precompiled%)'), tostring(e))
+f, e = load("\27Lua garbage")
+assert(f == nil and e:find('refused'), tostring(e))
+-- A reader function that hands over bytecode piece by piece.
+local given = false
+f, e = load(function() if given then return nil end given = true return dumped end, '=reader')
+assert(f == nil and e:find('chunk "reader"'), tostring(e))
+-- Text still loads, with and without an explicit environment.
+assert(load('return 7')() == 7)
+assert(load('return x', 'env', 't', {x = 8})() == 8)
+assert(load('return 9', 'bt', 'bt')() == 9)
+f, e = loadfile('bytecode.luac')
+assert(f == nil and e:find('bytecode.luac: binary'), tostring(e))
+f, e = loadfile('bytecode.luac', 'b')
+assert(f == nil and e:find('refused'), tostring(e))
+local ok, err = pcall(dofile, 'bytecode.luac')
+assert(not ok and err:find('bytecode.luac: binary'), tostring(err))
+ok, err = pcall(require, 'bytemod')
+assert(not ok and err:find("error loading module 'bytemod'") and err:find('bytemod.lua: binary'), tostring(err))
+print('all refused')
+"#,
+    );
+    let out = run_ok(s.path(), &["-q", "loads.lua"]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("all refused"));
+    // Unprotected, the same calls are errors that name the script's line.
+    s.write("plain.lua", "dofile('bytecode.luac')\n");
+    let err = run_fail(s.path(), &["plain.lua"]);
+    assert!(err.contains("plain.lua:1:") && err.contains("bytecode.luac: binary"), "{err}");
+}
+
+/// A small scene that renders one PNG at `file`.
+fn render_to(file: &str) -> String {
+    format!(
+        "local root = gr.node('root')\n\
+         local s = gr.sphere('s')\n\
+         root:add_child(s)\n\
+         s:set_material(gr.material({{0.5, 0.5, 0.5}}, {{0, 0, 0}}, 1))\n\
+         gr.render(root, '{file}', 8, 8, {{0, 0, 5}}, {{0, 0, -1}}, {{0, 1, 0}}, 50, {{0.3, 0.3, 0.3}}, {{}})\n"
+    )
+}
+
+#[test]
+fn the_sandbox_refuses_each_escape() {
+    let s = Scratch::new("sandbox");
+    std::fs::create_dir(s.path().join("job")).unwrap();
+    let job = s.path().join("job");
+    let outside = s.path().join("outside.png");
+    let cases: &[(&str, &str)] = &[
+        ("os.execute('touch pwned')", "attempt to call a nil value (field 'execute')"),
+        ("os.remove('x')", "field 'remove'"),
+        ("io.open('pwned', 'w')", "global 'io'"),
+        ("io.popen('touch pwned')", "global 'io'"),
+        ("require('io')", "module 'io' not found"),
+        ("package.loadlib('libc.so.6', 'system')", "package.loadlib is not available in --sandbox"),
+        ("require('socket.core')", "module 'socket.core' not found"),
+        (
+            "error(select(2, load(string.dump(function() end), 'x', 'b')))",
+            "binary (precompiled) Lua chunks are refused",
+        ),
+        ("loadfile('/etc/passwd')", "loadfile is not available in --sandbox"),
+        ("dofile('/etc/passwd')", "dofile is not available in --sandbox"),
+        ("debug.getinfo(1)", "global 'debug'"),
+    ];
+    for (i, (code, expected)) in cases.iter().enumerate() {
+        let name = format!("escape{i}.lua");
+        std::fs::write(job.join(&name), format!("assert(gr.sandboxed())\n{code}\n")).unwrap();
+        let err = run_fail(&job, &["--sandbox", &name]);
+        assert!(err.contains(&format!("{name}:2:")) && err.contains(expected), "{code}: {err}");
+    }
+    // Writing outside the script's folder: by a relative path, an absolute one, and
+    // through a symbolic link planted in the folder.
+    std::os::unix::fs::symlink(&outside, job.join("link.png")).unwrap();
+    for target in ["../outside.png", outside.to_str().unwrap(), "link.png"] {
+        std::fs::write(job.join("write.lua"), render_to(target)).unwrap();
+        let err = run_fail(&job, &["--sandbox", "write.lua"]);
+        assert!(err.contains("outside the output folder"), "{target}: {err}");
+    }
+    assert!(!outside.exists(), "a sandboxed script wrote outside its folder");
+    assert_eq!(common::Scratch::files(&s), ["job"]);
+    // Inside the folder, rendering works; os.time and friends are there.
+    std::fs::write(
+        job.join("fine.lua"),
+        format!("assert(os.time() and os.clock() and os.date())\n{}", render_to("ok.png")),
+    )
+    .unwrap();
+    run_ok(&job, &["-q", "--sandbox", "fine.lua"]);
+    assert!(job.join("ok.png").is_file());
+    // Without --sandbox the flag is false and the libraries are all there.
+    std::fs::write(job.join("free.lua"), "assert(not gr.sandboxed() and io and os.execute)\n").unwrap();
+    run_ok(&job, &["-q", "free.lua"]);
+    assert!(!job.join("pwned").exists());
+}
+
+#[test]
+fn the_time_limit_stops_a_runaway_field_function() {
+    let s = Scratch::new("time-limit");
+    s.write(
+        "spin.lua",
+        "function spin(theta, phi, fx, fy, fz)\n  while true do end\nend\n\
+         hair = gr.hair('hair', {radii = {1, 1, 1}, density = 10, segments = 4, length = spin})\n",
+    );
+    let start = Instant::now();
+    let out = grsh().current_dir(s.path()).args(["-q", "--time-limit", "1", "spin.lua"]).output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(start.elapsed() < Duration::from_secs(20), "took {:?}", start.elapsed());
+    assert!(err.contains("spin") && err.contains("time limit of 1 s") && err.contains("spin.lua:2"), "{err}");
+    // A loop in the script itself, and one that catches the error, stop too.
+    s.write("main.lua", "local n = 0\nwhile true do n = n + 1 end\n");
+    let err = run_fail(s.path(), &["--time-limit", "0.5", "main.lua"]);
+    assert!(err.contains("main.lua:2") && err.contains("time limit of 0.5 s") && err.contains("main chunk"), "{err}");
+    s.write("sly.lua", "while true do pcall(function() while true do end end) end\n");
+    let start = Instant::now();
+    let err = run_fail(s.path(), &["--time-limit", "0.5", "sly.lua"]);
+    assert!(err.contains("time limit of 0.5 s"), "{err}");
+    assert!(start.elapsed() < Duration::from_secs(20));
+}
+
+#[test]
+fn bad_limit_values_are_usage_errors() {
+    let s = Scratch::new("limit-usage");
+    s.write("a.lua", "");
+    for args in [["--time-limit", "0"], ["--time-limit", "nan"], ["--memory-limit", "4Q"], ["--memory-limit", "-1G"]] {
+        let out = grsh().current_dir(s.path()).args(args).arg("a.lua").output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+    }
+}
+
