@@ -252,3 +252,36 @@ fn bad_limit_values_are_usage_errors() {
     }
 }
 
+#[test]
+fn numbers_that_single_precision_cannot_hold_are_errors_naming_the_argument() {
+    let s = Scratch::new("numbers");
+    let cases: &[(&str, &str)] = &[
+        ("gr.nh_sphere('s', {1e300, 0, 0}, 1)", "argument 2 (centre"),
+        ("gr.nh_sphere('s', {0, 0, 0}, 1e39)", "argument 3 (radius)"),
+        ("gr.nh_box('b', {0, 0, 0}, -1e300)", "argument 3"),
+        ("gr.material({1e39, 0, 0}, {0, 0, 0}, 10)", "argument 1"),
+        ("gr.light({0, 0, 0}, {1, 1, 1}, {1, 0, 1e300})", "argument 3"),
+        ("gr.hair('h', {radii = {1, 1, 1}, density = 10, length = 1e300})", "parameter `length`"),
+        ("gr.hair('h', {radii = {1e300, 1, 1}, density = 10})", "parameter `radii`"),
+    ];
+    for (i, (code, expected)) in cases.iter().enumerate() {
+        let name = format!("n{i}.lua");
+        s.write(&name, &format!("\n{code}\n"));
+        let err = run_fail(s.path(), &[&name]);
+        assert!(
+            err.contains(&format!("{name}:2:")) && err.contains(expected) && err.contains("single precision"),
+            "{code}: {err}"
+        );
+        assert!(err.len() < 2000, "the message is too long: {err}");
+    }
+    // A length function whose answer a double holds, but whose strands leave single
+    // precision.
+    s.write(
+        "far.lua",
+        "\nh = gr.hair('h', {radii = {1, 1, 1}, density = 10, length = function() return 1e300 end})\nh:write_strands('far.txt')\n",
+    );
+    let err = run_fail(s.path(), &["far.lua"]);
+    assert!(err.contains("far.lua:2:") && err.contains("the strand of the follicle at theta"), "{err}");
+    assert!(err.contains("single precision"), "{err}");
+    assert!(!s.path().join("far.txt").exists());
+}

@@ -40,6 +40,10 @@ pub fn describe(v: &Value) -> String {
         Value::Nil => "nil".into(),
         Value::Boolean(b) => format!("boolean {b}"),
         Value::Integer(i) => format!("number {i}"),
+        // Lua's own `%.14g` style, so 1e300 is not printed as 301 digits.
+        Value::Number(n) if n.is_finite() && (n.abs() >= 1e15 || (*n != 0.0 && n.abs() < 1e-5)) => {
+            format!("number {n:e}")
+        }
         Value::Number(n) => format!("number {n}"),
         Value::String(s) => {
             let s = s.to_string_lossy();
@@ -127,8 +131,7 @@ impl<'a> Args<'a> {
 
     pub fn number(&self, i: usize) -> mlua::Result<f64> {
         match as_number(self.value(i)) {
-            Some(x) if x.is_finite() => Ok(x),
-            Some(_) => Err(self.bad(i, "a finite number")),
+            Some(x) => representable(x).map_err(|what| self.bad(i, &what)),
             None => Err(self.bad(i, "a number")),
         }
     }
@@ -143,6 +146,23 @@ impl<'a> Args<'a> {
 
     pub fn triple(&self, i: usize) -> mlua::Result<DVec3> {
         triple(self.value(i)).map_err(|what| self.bad(i, &what))
+    }
+}
+
+/// The largest magnitude a number from a script may have: geometry, colours, falloffs
+/// and strands are computed in single precision, where anything larger is infinite (and
+/// then NaN: black pixels, NaN strands).
+pub const NUMBER_LIMIT: f64 = f32::MAX as f64;
+
+/// `x` if it is finite and fits single precision; otherwise what it must be, for a
+/// message. Every number a script gives `gr` passes through here.
+pub fn representable(x: f64) -> Result<f64, String> {
+    if !x.is_finite() {
+        Err("a finite number".into())
+    } else if x.abs() > NUMBER_LIMIT {
+        Err(format!("a number of size at most {NUMBER_LIMIT:.3e} (grsh computes in single precision), not {x:e}"))
+    } else {
+        Ok(x)
     }
 }
 
@@ -166,7 +186,13 @@ pub fn triple(v: &Value) -> Result<DVec3, String> {
     for (k, slot) in out.iter_mut().enumerate() {
         let e: Value = t.raw_get(k + 1).unwrap_or(Value::Nil);
         match as_number(&e) {
-            Some(x) if x.is_finite() => *slot = x,
+            Some(x) if x.is_finite() && x.abs() <= NUMBER_LIMIT => *slot = x,
+            Some(x) if x.is_finite() => {
+                return Err(format!(
+                    "{WHAT} of size at most {NUMBER_LIMIT:.3e} (grsh computes in single precision; entry {} is {x:e})",
+                    k + 1
+                ))
+            }
             Some(x) => return Err(format!("{WHAT} of finite numbers (entry {} is {x})", k + 1)),
             None => return Err(format!("{WHAT} (entry {} is {})", k + 1, describe(&e))),
         }

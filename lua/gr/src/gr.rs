@@ -514,8 +514,16 @@ fn param_arg(lua: &Lua, kind: ParamKind, v: &Value) -> Result<ParamArg, String> 
                 other => Err(format!("{kind} (`{name}` names no global function: it is {})", describe(&other))),
             }
         }
-        (Returns::Number, _) => param_value(ParamKind::Number, v).map(ParamArg::Value).map_err(|_| kind.to_string()),
-        (Returns::Vector, _) => triple(v).map(|t| ParamArg::Value(ParamValue::Vector(t))).map_err(|_| kind.to_string()),
+        (Returns::Number, _) => {
+            param_value(ParamKind::Number, v).map(ParamArg::Value).map_err(|w| match as_number(v) {
+                Some(_) => format!("{kind} ({w})"),
+                None => kind.to_string(),
+            })
+        }
+        (Returns::Vector, _) => triple(v).map(|t| ParamArg::Value(ParamValue::Vector(t))).map_err(|w| match v {
+            Value::Table(_) => format!("{kind} ({w})"),
+            _ => kind.to_string(),
+        }),
         (Returns::Planes, _) => {
             planes_constant(v).map(|p| ParamArg::Value(ParamValue::Planes(p))).map_err(|w| format!("{kind} ({w})"))
         }
@@ -610,7 +618,10 @@ fn modify(lua: &Lua, id: NodeId, a: MultiValue) -> mlua::Result<()> {
 
 fn param_value(kind: ParamKind, v: &Value) -> Result<ParamValue, String> {
     match (kind, v) {
-        (ParamKind::Number, _) => as_number(v).map(ParamValue::Number).ok_or_else(|| kind.to_string()),
+        (ParamKind::Number, _) => match as_number(v) {
+            Some(x) => crate::args::representable(x).map(ParamValue::Number),
+            None => Err(kind.to_string()),
+        },
         (ParamKind::Count, _) => match as_number(v) {
             Some(x) if x >= 1.0 && x.fract() == 0.0 => Ok(ParamValue::Count(x as u64)),
             _ => Err(kind.to_string()),

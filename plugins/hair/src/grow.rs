@@ -503,6 +503,7 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
     } else {
         grow_kept(spec, fields, colliders, follicles, &clip, &mut clock)?
     };
+    check_representable(&strands)?;
     let stats = &mut strands.stats;
     stats.follicles = follicle_count;
     stats.removed += removed;
@@ -511,6 +512,26 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
     stats.script_calls = clock.calls;
     stats.script_rows = clock.rows;
     Ok(strands)
+}
+
+/// Strands are drawn and written in single precision: a point beyond what it holds (from
+/// a huge `length` or `force`) would become infinite there, and then NaN, so growth
+/// stops with an error naming the strand's follicle instead.
+fn check_representable(strands: &Strands) -> Result<()> {
+    const LIMIT: f64 = f32::MAX as f64;
+    let bad = strands.points.par_iter().position_first(|p| !(p.is_finite() && p.abs().max_element() <= LIMIT));
+    let Some(i) = bad else { return Ok(()) };
+    let strand = strands.starts.partition_point(|&start| start as usize <= i).saturating_sub(1);
+    let Some(follicle) = strands.follicles.get(strand) else {
+        return Err(param_error(format!("strand {strand} grew a point that is not finite in single precision")));
+    };
+    Err(param_error(format!(
+        "the strand of {} grew to {{{:.4e}, {:.4e}, {:.4e}}}, which single precision (at most {LIMIT:.3e}) cannot hold; check its `length` and `force`",
+        follicle_words(follicle),
+        strands.points[i].x,
+        strands.points[i].y,
+        strands.points[i].z
+    )))
 }
 
 /// Grows a strand from each of `follicles` (their roots already kept by `clip`).
