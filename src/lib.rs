@@ -51,7 +51,7 @@ struct RenderFlags {
     era: EraSetting,
 
     /// Worker threads for rendering [default: one per CPU core].
-    #[arg(short = 'j', long, value_name = "N", global = true)]
+    #[arg(short = 'j', long, value_name = "N", value_parser = parse_threads, global = true)]
     threads: Option<usize>,
 
     /// Print nothing but errors: no progress bar, no summary lines.
@@ -165,6 +165,17 @@ fn parse_samples(s: &str) -> Result<u32, String> {
         return Err("samples must be at least 1".into());
     }
     Ok(n)
+}
+
+/// Most worker threads `--threads` takes: far more than any machine's cores, far fewer
+/// than would take seconds to start (and then fail).
+const MAX_THREADS: usize = 4096;
+
+fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("`{}` is not a thread count from 1 to {MAX_THREADS}", short(s))),
+    }
 }
 
 fn parse_seconds(s: &str) -> Result<f64, String> {
@@ -313,7 +324,7 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
 /// Runs the shell with grsh's plugins plus whatever `extra` registers: a user's binary
 /// adds a plugin in one line, `grsh::main_with(|r| r.add(MyPlugin).map(drop))`.
 pub fn main_with(extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> ExitCode {
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(script_args_last(std::env::args_os().collect()));
     if let Err(e) = interrupt::install() {
         eprintln!("grsh: warning: cannot watch for Ctrl-C (an interrupted write may leave a temporary file): {e}");
     }
@@ -326,12 +337,51 @@ pub fn main_with(extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
     }
 }
 
+/// Everything after the script belongs to the script, as with `lua`: `grsh scene.lua -q`
+/// passes `-q` to the script as `arg[1]`. clap would take a known flag after the script
+/// for grsh, so a `--` goes in before the script (the first word that is not an option,
+/// an option's value or a subcommand).
+fn script_args_last(mut argv: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
+    use clap::CommandFactory;
+    let command = Cli::command();
+    let takes_value = |word: &str| {
+        command.get_arguments().any(|a| {
+            let named = match word.strip_prefix("--") {
+                Some(long) => a.get_long() == Some(long),
+                None => word.len() == 2 && a.get_short() == word.chars().nth(1),
+            };
+            named && a.get_action().takes_values()
+        })
+    };
+    let mut i = 1;
+    while i < argv.len() {
+        let Some(word) = argv[i].to_str() else { break };
+        if word == "--" {
+            return argv;
+        }
+        if word.starts_with('-') && word.len() > 1 {
+            // `--size 512x512` takes the next word; `--size=512x512` and `-s4` do not.
+            i += if !word.contains('=') && takes_value(word) { 2 } else { 1 };
+            continue;
+        }
+        if command.get_subcommands().any(|c| c.get_name() == word) {
+            return argv;
+        }
+        argv.insert(i, "--".into());
+        return argv;
+    }
+    argv
+}
+
+/// A usage error (exit status 2, as clap's own), printed the way clap prints them.
+fn usage_error(message: &str) -> ! {
+    use clap::CommandFactory;
+    Cli::command().error(clap::error::ErrorKind::MissingRequiredArgument, message).exit()
+}
+
 fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> Result<ExitCode, String> {
     let flags = &cli.render;
     if let Some(n) = flags.threads {
-        if n == 0 {
-            return Err("--threads must be at least 1".into());
-        }
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
@@ -387,7 +437,7 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS);
     }
     let Some(script) = &cli.script else {
-        return Err("no script given. Usage: grsh [OPTIONS] SCRIPT [ARGS]... (see grsh --help)".into());
+        usage_error("no script given");
     };
     if let Some(seconds) = flags.time_limit {
         interrupt::watchdog(seconds, script);
@@ -411,7 +461,8 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
                             });
                         }
                     }
-                    None if !options.quiet => {
+                    // `image:save` and `node:write_strands` write files too.
+                    None if !options.quiet && grsh_engine::output::files_written() == 0 => {
                         eprintln!("grsh: {} made no gr.render call, so no image was written", script.display())
                     }
                     None => {}

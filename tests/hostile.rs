@@ -285,3 +285,57 @@ fn numbers_that_single_precision_cannot_hold_are_errors_naming_the_argument() {
     assert!(err.contains("single precision"), "{err}");
     assert!(!s.path().join("far.txt").exists());
 }
+
+#[test]
+fn usage_errors_exit_2_quickly() {
+    let s = Scratch::new("usage");
+    s.write("a.lua", "");
+    for args in [&[][..], &["-j", "0", "a.lua"][..], &["--threads", "1000000", "a.lua"][..]] {
+        let start = Instant::now();
+        let out = grsh().current_dir(s.path()).args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(start.elapsed() < Duration::from_secs(5), "{args:?} took {:?}", start.elapsed());
+    }
+}
+
+#[test]
+fn options_after_the_script_are_the_scripts() {
+    let s = Scratch::new("script-args");
+    s.write("a.lua", "print(select('#', ...), ...)\nprint(arg[0], arg[1], arg[4])\n");
+    let out = run_ok(s.path(), &["-j", "1", "a.lua", "-q", "-s", "4", "--size=9x9"]);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(stdout.contains("4\t-q\t-s\t4\t--size=9x9"), "{stdout}");
+    assert!(stdout.contains("a.lua\t-q\t--size=9x9"), "{stdout}");
+    // -q before the script is grsh's, so the summary line is not printed.
+    let out = run_ok(s.path(), &["-q", "a.lua", "x"]);
+    assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+}
+
+#[test]
+fn a_huge_bad_return_value_is_shown_short() {
+    let s = Scratch::new("long-value");
+    s.write(
+        "long.lua",
+        "hair = gr.hair('h', {radii = {1, 1, 1}, density = 10, length = function() return string.rep('x', 10000000) end})\n",
+    );
+    let err = run_fail(s.path(), &["long.lua"]);
+    assert!(err.contains("long.lua:1:") && err.contains("xxx...") && err.contains("10000000 bytes"), "{err}");
+    assert!(err.len() < 3000, "{} bytes of message", err.len());
+}
+
+#[test]
+fn image_save_is_not_reported_as_no_output() {
+    let s = Scratch::new("image-save");
+    s.write(
+        "save.lua",
+        "local root = gr.node('root')\n\
+         local f = gr.frame(root, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.3, 0.3, 0.3}, {})\n\
+         f:render(4, 4):save('saved.png')\n",
+    );
+    let out = run_ok(s.path(), &["save.lua"]);
+    assert!(s.path().join("saved.png").is_file());
+    assert!(!stderr(&out).contains("made no gr.render call"), "{}", stderr(&out));
+    s.write("nothing.lua", "local x = 1\n");
+    let out = run_ok(s.path(), &["nothing.lua"]);
+    assert!(stderr(&out).contains("made no gr.render call"), "{}", stderr(&out));
+}

@@ -136,6 +136,15 @@ fn check_write_root(dir: &Path) -> Result<(), String> {
     }
 }
 
+/// Files [`write_atomically`] has written in this process so far.
+static WRITTEN: AtomicU64 = AtomicU64::new(0);
+
+/// How many files [`write_atomically`] has written in this process so far (so that a
+/// shell can tell "the script wrote nothing" from "it wrote through `image:save`").
+pub fn files_written() -> u64 {
+    WRITTEN.load(Ordering::Relaxed)
+}
+
 /// The temporary files being written now (for diagnostics and tests).
 pub fn temporaries() -> Vec<PathBuf> {
     registry().clone()
@@ -376,6 +385,7 @@ fn commit(tmp: &Path, target: &Path) -> Result<(), String> {
     };
     fs::rename(tmp, target).map_err(|e| e.to_string())?;
     list.swap_remove(i);
+    WRITTEN.fetch_add(1, Ordering::Relaxed);
     Ok(())
 }
 

@@ -153,9 +153,20 @@ unsafe fn describe_raw(state: *mut ffi::lua_State, idx: c_int) -> String {
     unsafe {
         match ffi::lua_type(state, idx) {
             ffi::LUA_TNIL | ffi::LUA_TNONE => "nil".into(),
-            ffi::LUA_TNUMBER => format!("number {}", ffi::lua_tonumberx(state, idx, std::ptr::null_mut())),
+            ffi::LUA_TNUMBER => {
+                crate::args::describe(&mlua::Value::Number(ffi::lua_tonumberx(state, idx, std::ptr::null_mut())))
+            }
             ffi::LUA_TBOOLEAN => format!("boolean {}", ffi::lua_toboolean(state, idx) != 0),
-            ffi::LUA_TSTRING => format!("string \"{}\"", to_string(state, idx)),
+            ffi::LUA_TSTRING => {
+                // Only the start of a long string goes into the message (a function that
+                // returned 100 MB of text must not print it).
+                let mut len = 0usize;
+                let p = ffi::lua_tolstring(state, idx, &mut len);
+                let bytes = std::slice::from_raw_parts(p.cast::<u8>(), len.min(160));
+                let text: String = String::from_utf8_lossy(bytes).chars().take(40).collect();
+                let more = if len > text.len() { "..." } else { "" };
+                format!("string \"{text}{more}\" ({len} bytes)")
+            }
             ffi::LUA_TTABLE => format!("a table with {} array entries", ffi::lua_rawlen(state, idx)),
             t => CStr::from_ptr(ffi::lua_typename(state, t)).to_string_lossy().into_owned(),
         }
