@@ -308,43 +308,52 @@ struct TileResult {
     shadow_rays: u64,
 }
 
+/// Rays traced together in one `intersect_many`: enough to keep the accelerator's packets
+/// full, and a bounded amount of memory however many samples a pixel takes (a tile of
+/// 32 x 32 pixels at a million samples each would otherwise need 24 GB of rays at once).
+const RAY_BATCH: usize = 1 << 16;
+
 fn render_tile(s: &Shading<'_>, gen: &RayGenerator, x0: u32, y0: u32, n: u32) -> TileResult {
     let w = TILE.min(s.job.width - x0);
     let h = TILE.min(s.job.height - y0);
-    let per_pixel = (n * n) as usize;
-    let mut rays = Vec::with_capacity((w * h) as usize * per_pixel);
-    for y in y0..y0 + h {
-        for x in x0..x0 + w {
-            for sy in 0..n {
-                for sx in 0..n {
-                    let fx = x as f32 + (sx as f32 + 0.5) / n as f32;
-                    let fy = y as f32 + (sy as f32 + 0.5) / n as f32;
-                    rays.push(Ray { origin: gen.origin, direction: gen.direction(fx, fy) });
+    let per_pixel = u64::from(n) * u64::from(n);
+    let total = u64::from(w * h) * per_pixel;
+    let mut sums = vec![Vec3::ZERO; (w * h) as usize];
+    let mut depths = vec![f32::INFINITY; (w * h) as usize];
+    let mut shadow_rays = 0;
+    let mut rays = Vec::with_capacity(RAY_BATCH.min(total as usize));
+    let mut hits = Vec::with_capacity(rays.capacity());
+    // Samples in order, pixel by pixel and each pixel's grid row by row, as one long
+    // sequence cut into batches: every pixel adds its samples in the same order as
+    // when a tile was traced in one go, so images stay bit for bit the same.
+    let mut first = 0u64;
+    while first < total {
+        let last = (first + RAY_BATCH as u64).min(total);
+        rays.clear();
+        for k in first..last {
+            let (p, j) = ((k / per_pixel) as u32, (k % per_pixel) as u32);
+            let (x, y) = (x0 + p % w, y0 + p / w);
+            let (sx, sy) = (j % n, j / n);
+            let fx = x as f32 + (sx as f32 + 0.5) / n as f32;
+            let fy = y as f32 + (sy as f32 + 0.5) / n as f32;
+            rays.push(Ray { origin: gen.origin, direction: gen.direction(fx, fy) });
+        }
+        hits.clear();
+        hits.resize(rays.len(), None);
+        s.scene.intersect_many(&rays, 0.0, f32::INFINITY, &mut hits);
+        for (k, (ray, hit)) in (first..last).zip(rays.iter().zip(&hits)) {
+            let p = (k / per_pixel) as usize;
+            match hit {
+                Some(hit) => {
+                    sums[p] += s.shade(ray, hit, &mut shadow_rays);
+                    depths[p] = depths[p].min(hit.t * ray.direction.length());
                 }
+                None => sums[p] += background(ray.direction),
             }
         }
+        first = last;
     }
-    let mut hits = vec![None; rays.len()];
-    s.scene.intersect_many(&rays, 0.0, f32::INFINITY, &mut hits);
-    let mut shadow_rays = 0;
     let inv = 1.0 / per_pixel as f32;
-    let pixels = rays
-        .chunks_exact(per_pixel)
-        .zip(hits.chunks_exact(per_pixel))
-        .map(|(rs, hs)| {
-            let mut sum = Vec3::ZERO;
-            let mut depth = f32::INFINITY;
-            for (ray, hit) in rs.iter().zip(hs) {
-                match hit {
-                    Some(hit) => {
-                        sum += s.shade(ray, hit, &mut shadow_rays);
-                        depth = depth.min(hit.t * ray.direction.length());
-                    }
-                    None => sum += background(ray.direction),
-                }
-            }
-            (sum * inv, depth)
-        })
-        .collect();
-    TileResult { x0, y0, w, pixels, primary_rays: rays.len() as u64, shadow_rays }
+    let pixels = sums.into_iter().zip(depths).map(|(sum, depth)| (sum * inv, depth)).collect();
+    TileResult { x0, y0, w, pixels, primary_rays: total, shadow_rays }
 }
