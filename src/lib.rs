@@ -381,6 +381,9 @@ fn usage_error(message: &str) -> ! {
 
 fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> Result<ExitCode, String> {
     let flags = &cli.render;
+    if let Some(bytes) = flags.memory_limit {
+        grsh_engine::budget::set_limit(bytes);
+    }
     if let Some(n) = flags.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -430,7 +433,7 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         soft_settings,
         sandbox: flags.sandbox,
         time_limit: flags.time_limit,
-        lua_memory_limit: flags.memory_limit.map(|b| usize::try_from(b).unwrap_or(usize::MAX)),
+        lua_memory_limit: Some(usize::try_from(grsh_engine::budget::limit()).unwrap_or(usize::MAX)),
         ..Default::default()
     };
     if let Some(Command::Bench(args)) = &cli.command {

@@ -339,3 +339,57 @@ fn image_save_is_not_reported_as_no_output() {
     let out = run_ok(s.path(), &["nothing.lua"]);
     assert!(stderr(&out).contains("made no gr.render call"), "{}", stderr(&out));
 }
+
+/// Runs grsh under `prlimit --as` (4 GB of address space), so that an allocation that
+/// fails aborts the process and fails the test instead of an error; `None` where prlimit
+/// is missing.
+fn run_limited(cwd: &Path, args: &[&str]) -> Option<Output> {
+    let probe = Command::new("prlimit").arg("--version").output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        eprintln!("skipped: prlimit is not available");
+        return None;
+    }
+    Some(
+        Command::new("prlimit")
+            .arg("--as=4000000000")
+            .arg(env!("CARGO_BIN_EXE_grsh"))
+            .args(args)
+            .current_dir(cwd)
+            .output()
+            .unwrap(),
+    )
+}
+
+#[test]
+fn memory_budgets_are_errors_not_aborts() {
+    let s = Scratch::new("budget");
+    let cases: &[(&str, &[&str], &[&str])] = &[
+        // The default budget, half the physical memory, is far below 100 GiB of points.
+        ("gr.hair('h', {radii = {1, 1, 1}, segments = 65536})", &[], &["65536 segments", "GiB", "--memory-limit"]),
+        ("gr.hair('h', {radii = {1, 1, 1}, density = 1e8, max_strands = 1e12})", &[], &["lower `density`"]),
+        ("gr.hair('h', {radii = {1, 1, 1}})", &["--memory-limit", "1M"], &["16 segments", "budget of 1.0 MiB"]),
+        ("local t = {} for i = 1, 1e9 do t[i] = i end", &["--memory-limit", "64M"], &["out of memory", "64.0 MiB"]),
+        ("local s = string.rep('x', 1e10)", &[], &["too large"]),
+    ];
+    for (i, (code, flags, expected)) in cases.iter().enumerate() {
+        let name = format!("b{i}.lua");
+        s.write(&name, &format!("{code}\n"));
+        let mut args = flags.to_vec();
+        args.push(&name);
+        let Some(out) = run_limited(s.path(), &args) else { return };
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{code}: {err}");
+        assert!(expected.iter().all(|e| err.contains(e)), "{code}: {err}");
+    }
+    // A million samples per pixel no longer allocates every ray of a tile at once: the
+    // render runs (in bounded memory) until the time limit stops it.
+    s.write("r.lua", &render_to("r.png"));
+    let Some(out) = run_limited(s.path(), &["-q", "-s", "1000000", "--size", "32x32", "--time-limit", "2", "r.lua"])
+    else {
+        return;
+    };
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("time limit of 2 s"), "{err}");
+    assert_eq!(temporaries(s.path()), Vec::<String>::new());
+}

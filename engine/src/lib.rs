@@ -11,6 +11,7 @@
 //! OpenGL. Plugins depend on it; it depends on none of them. Backends read a primitive's
 //! [`Geometry`] description; nothing here downcasts or matches on kind names.
 
+pub mod budget;
 pub mod camera;
 pub mod error;
 pub mod geometry;

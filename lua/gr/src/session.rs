@@ -326,7 +326,10 @@ fn lua_error(e: mlua::Error) -> ScriptError {
                 m.clone()
             }
         }
-        mlua::Error::MemoryError(m) => format!("out of memory: {m}"),
+        mlua::Error::MemoryError(m) => format!(
+            "out of memory: {m} (the script's Lua data reached the memory budget of {}; see --memory-limit)",
+            grsh_engine::budget::human(grsh_engine::budget::limit() as f64)
+        ),
         other => other.to_string(),
     };
     ScriptError::Lua { message, traceback }

@@ -190,6 +190,7 @@ impl Layout {
         if layout.count.saturating_mul(spec.segments as u64 + 1) > u32::MAX as u64 {
             return Err(points_error(layout.count.to_string()));
         }
+        crate::grow::check_budget(layout.count, spec.segments)?;
         Ok(layout)
     }
 

@@ -495,6 +495,7 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
         None => Layout::plan(spec)?.follicles(spec),
     };
     let follicle_count = follicles.len() as u64;
+    check_budget(follicle_count, spec.segments)?;
     let (follicles, clip) = clip_roots(spec, &fields.clip, follicles, &mut clock)?;
     let removed = follicle_count - follicles.len() as u64;
     let guides = spec.guides as usize;
@@ -512,6 +513,20 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
     stats.script_calls = clock.calls;
     stats.script_rows = clock.rows;
     Ok(strands)
+}
+
+/// Checks `strands` strands of `segments` segments against the memory budget
+/// ([`grsh_engine::budget`]) before their follicles and points are allocated.
+pub(crate) fn check_budget(strands: u64, segments: u32) -> Result<()> {
+    // A point costs its f64 position while growing, the f32 curve point and radius, and
+    // the per-joint colours, depths and sort keys a frame makes of it; a follicle
+    // about as much again.
+    const BYTES_PER_POINT: f64 = 96.0;
+    grsh_engine::budget::check(
+        &format!("{strands} strands of {segments} segments"),
+        strands as f64 * (f64::from(segments) + 2.0) * BYTES_PER_POINT,
+        "lower `density` or `segments`",
+    )
 }
 
 /// Strands are drawn and written in single precision: a point beyond what it holds (from
