@@ -434,7 +434,6 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         sandbox: flags.sandbox,
         time_limit: flags.time_limit,
         lua_memory_limit: Some(usize::try_from(grsh_engine::budget::limit()).unwrap_or(usize::MAX)),
-        ..Default::default()
     };
     if let Some(Command::Bench(args)) = &cli.command {
         return bench::run(args, registry, options).map(|()| ExitCode::SUCCESS);
