@@ -393,3 +393,19 @@ fn memory_budgets_are_errors_not_aborts() {
     assert!(err.contains("time limit of 2 s"), "{err}");
     assert_eq!(temporaries(s.path()), Vec::<String>::new());
 }
+
+#[test]
+fn errors_mlua_raises_itself_name_the_line() {
+    let s = Scratch::new("dot-call");
+    s.write("dot.lua", "local n = gr.node('n')\nn.translate(1, 2, 3)\n");
+    let err = run_fail(s.path(), &["dot.lua"]);
+    assert!(err.contains("dot.lua:2: bad argument `self`") && err.contains("called with a colon"), "{err}");
+    s.write(
+        "px.lua",
+        "local f = gr.frame(gr.node('r'), {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.3, 0.3, 0.3}, {})\n\
+         local im = f:render(4, 4)\n\
+         print(im:pixel(-1, -1))\n",
+    );
+    let err = run_fail(s.path(), &["px.lua"]);
+    assert!(err.contains("px.lua:3: bad argument"), "{err}");
+}

@@ -332,5 +332,28 @@ fn lua_error(e: mlua::Error) -> ScriptError {
         ),
         other => other.to_string(),
     };
+    let message = locate_from_traceback(message, traceback.as_deref());
     ScriptError::Lua { message, traceback }
+}
+
+/// Errors mlua raises itself (a method called with a dot, an argument that does not
+/// convert) carry no position; the first script frame of the traceback says where, and
+/// goes in front as `file:line:` like every other error's.
+fn locate_from_traceback(message: String, traceback: Option<&str>) -> String {
+    let has_location = message.split_once(": ").is_some_and(|(head, _)| {
+        head.rsplit_once(':').is_some_and(|(file, line)| !file.is_empty() && line.parse::<u32>().is_ok())
+    });
+    let Some(tb) = traceback.filter(|_| !has_location) else { return message };
+    let frame = tb.lines().map(str::trim).find_map(|l| {
+        let (file, rest) = l.split_once(':')?;
+        let (line, _) = rest.split_once(':')?;
+        (file != "[C]" && !file.starts_with("__mlua") && line.parse::<u32>().is_ok()).then(|| format!("{file}:{line}"))
+    });
+    let Some(at) = frame else { return message };
+    let hint = if message.contains("bad argument `self`") {
+        " (a method is called with a colon: node:translate(...), not node.translate(...))"
+    } else {
+        ""
+    };
+    format!("{at}: {message}{hint}")
 }
