@@ -364,7 +364,8 @@ fn script_args_last(mut argv: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString
             i += if !word.contains('=') && takes_value(word) { 2 } else { 1 };
             continue;
         }
-        if command.get_subcommands().any(|c| c.get_name() == word) {
+        // clap adds `help` as a subcommand only when it builds the command.
+        if word == "help" || command.get_subcommands().any(|c| c.get_name() == word) {
             return argv;
         }
         argv.insert(i, "--".into());

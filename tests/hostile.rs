@@ -309,6 +309,9 @@ fn options_after_the_script_are_the_scripts() {
     // -q before the script is grsh's, so the summary line is not printed.
     let out = run_ok(s.path(), &["-q", "a.lua", "x"]);
     assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+    // Subcommands, clap's `help` among them, are not scripts.
+    let out = run_ok(s.path(), &["help"]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"));
 }
 
 #[test]
