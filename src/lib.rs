@@ -8,6 +8,7 @@ mod bench;
 mod bench_cluster;
 mod bench_pbr;
 mod frames;
+mod interrupt;
 mod merge;
 pub mod reference;
 mod slurm;
@@ -71,7 +72,7 @@ struct RenderFlags {
     era: EraSetting,
 
     /// Worker threads for rendering [default: one per CPU core].
-    #[arg(short = 'j', long, value_name = "N", global = true)]
+    #[arg(short = 'j', long, value_name = "N", value_parser = parse_threads, global = true)]
     threads: Option<usize>,
 
     /// Print nothing but errors: no progress bar, no summary lines.
@@ -117,6 +118,23 @@ struct RenderFlags {
     /// Print how long each stage of every render took.
     #[arg(short, long, global = true)]
     verbose: bool,
+
+    /// Run an untrusted script: no `io`, `os` only for time and date, no loading of
+    /// files or C modules but `require` beside the script, and files written only inside
+    /// the script's folder (`gr.sandboxed()` says true).
+    #[arg(long, global = true)]
+    sandbox: bool,
+
+    /// Stop the script after SECONDS of wall time, with an error naming the Lua function
+    /// that was running (a render still going is stopped a second later).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_seconds, global = true)]
+    time_limit: Option<f64>,
+
+    /// Memory the script may use: Lua's own allocations, and the estimate checked before
+    /// each big allocation (a size like 512M or 4G; K, M, G and T are powers of 1024)
+    /// [default: half the physical memory].
+    #[arg(long, value_name = "SIZE", value_parser = parse_memory, global = true)]
+    memory_limit: Option<u64>,
 
     /// List the registered plugins, the primitive types they add to `gr`, and every
     /// frame stage (renderers, shadow providers, strand shaders, compositors, presets)
@@ -189,6 +207,56 @@ fn parse_samples(s: &str) -> Result<u32, String> {
         return Err("samples must be at least 1".into());
     }
     Ok(n)
+}
+
+/// Most worker threads `--threads` takes: far more than any machine's cores, far fewer
+/// than would take seconds to start (and then fail).
+const MAX_THREADS: usize = 4096;
+
+fn parse_threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!("`{}` is not a thread count from 1 to {MAX_THREADS}", short(s))),
+    }
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x <= 1e9 => Ok(x),
+        _ => Err(format!("`{}` is not a number of seconds above 0", short(s))),
+    }
+}
+
+/// `4G`, `512M`, `100K`, `123` (bytes); the suffixes are powers of 1024.
+fn parse_memory(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (digits, unit) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => (&t[..i], c.to_ascii_uppercase()),
+        _ => (t, 'B'),
+    };
+    let shift = match unit {
+        'B' => 0,
+        'K' => 10,
+        'M' => 20,
+        'G' => 30,
+        'T' => 40,
+        _ => return Err(format!("`{}` is not a size: use a number with K, M, G or T, e.g. 4G", short(s))),
+    };
+    match digits.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 && x * ((1u64 << shift) as f64) < 1.8e19 => {
+            Ok((x * (1u64 << shift) as f64) as u64)
+        }
+        _ => Err(format!("`{}` is not a size: use a number with K, M, G or T, e.g. 4G", short(s))),
+    }
+}
+
+/// A command-line value cut to 40 characters for an error message.
+fn short(s: &str) -> String {
+    if s.chars().count() > 40 {
+        format!("{}...", s.chars().take(40).collect::<String>())
+    } else {
+        s.to_string()
+    }
 }
 
 fn parse_hair(s: &str) -> Result<HairLevel, String> {
@@ -298,7 +366,10 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
 /// Runs the shell with grsh's plugins plus whatever `extra` registers: a user's binary
 /// adds a plugin in one line, `grsh::main_with(|r| r.add(MyPlugin).map(drop))`.
 pub fn main_with(extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> ExitCode {
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(script_args_last(std::env::args_os().collect()));
+    if let Err(e) = interrupt::install() {
+        eprintln!("grsh: warning: cannot watch for Ctrl-C (an interrupted write may leave a temporary file): {e}");
+    }
     match run(cli, extra) {
         Ok(code) => code,
         Err(message) => {
@@ -308,12 +379,55 @@ pub fn main_with(extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
     }
 }
 
+/// Everything after the script belongs to the script, as with `lua`: `grsh scene.lua -q`
+/// passes `-q` to the script as `arg[1]`. clap would take a known flag after the script
+/// for grsh, so a `--` goes in before the script (the first word that is not an option,
+/// an option's value or a subcommand).
+fn script_args_last(mut argv: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
+    use clap::CommandFactory;
+    let command = Cli::command();
+    let takes_value = |word: &str| {
+        command.get_arguments().any(|a| {
+            let named = match word.strip_prefix("--") {
+                Some(long) => a.get_long() == Some(long),
+                None => word.len() == 2 && a.get_short() == word.chars().nth(1),
+            };
+            named && a.get_action().takes_values()
+        })
+    };
+    let mut i = 1;
+    while i < argv.len() {
+        let Some(word) = argv[i].to_str() else { break };
+        if word == "--" {
+            return argv;
+        }
+        if word.starts_with('-') && word.len() > 1 {
+            // `--size 512x512` takes the next word; `--size=512x512` and `-s4` do not.
+            i += if !word.contains('=') && takes_value(word) { 2 } else { 1 };
+            continue;
+        }
+        // clap adds `help` as a subcommand only when it builds the command.
+        if word == "help" || command.get_subcommands().any(|c| c.get_name() == word) {
+            return argv;
+        }
+        argv.insert(i, "--".into());
+        return argv;
+    }
+    argv
+}
+
+/// A usage error (exit status 2, as clap's own), printed the way clap prints them.
+fn usage_error(message: &str) -> ! {
+    use clap::CommandFactory;
+    Cli::command().error(clap::error::ErrorKind::MissingRequiredArgument, message).exit()
+}
+
 fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -> Result<ExitCode, String> {
     let flags = &cli.render;
+    if let Some(bytes) = flags.memory_limit {
+        grsh_engine::budget::set_limit(bytes);
+    }
     if let Some(n) = flags.threads {
-        if n == 0 {
-            return Err("--threads must be at least 1".into());
-        }
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
@@ -360,6 +474,9 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         verbose: flags.verbose,
         settings,
         soft_settings,
+        sandbox: flags.sandbox,
+        time_limit: flags.time_limit,
+        lua_memory_limit: Some(usize::try_from(grsh_engine::budget::limit()).unwrap_or(usize::MAX)),
         ..SessionOptions::default()
     };
     match &cli.command {
@@ -369,8 +486,11 @@ fn run(cli: Cli, extra: impl FnOnce(&mut Registry) -> grsh_engine::Result<()>) -
         None => {}
     }
     let Some(script) = &cli.script else {
-        return Err("no script given. Usage: grsh [OPTIONS] SCRIPT [ARGS]... (see grsh --help)".into());
+        usage_error("no script given");
     };
+    if let Some(seconds) = flags.time_limit {
+        interrupt::watchdog(seconds, script);
+    }
     let range = cli.frames.unwrap_or_default();
     let mut written = Vec::new();
     let started = std::time::Instant::now();
@@ -443,7 +563,8 @@ fn run_frame(
                 })?;
                 files.extend(session.take_renders().into_iter().map(|r| r.file));
             }
-            None if !options.quiet => {
+            // `image:save` and `node:write_strands` write files too.
+            None if !options.quiet && grsh_engine::output::files_written() == 0 => {
                 eprintln!("grsh: {} made no gr.render call, so no image was written", script.display())
             }
             None => {}

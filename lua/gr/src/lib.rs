@@ -21,6 +21,7 @@ mod hair;
 mod mesh;
 mod node;
 mod progress;
+mod sandbox;
 mod session;
 
 pub use animation::{expand_frame_pattern, FrameInfo};

@@ -30,6 +30,13 @@ pub struct SessionOptions {
     pub frame: crate::FrameInfo,
     /// Render only this tile of every image, to a tile file beside it (`--tile I/N`).
     pub tile: Option<grsh_engine::TileSpec>,
+    /// `--sandbox`: safe libraries only, writes only in the script's folder (see
+    /// `sandbox.rs`).
+    pub sandbox: bool,
+    /// `--time-limit`: seconds of Lua running before the script is stopped.
+    pub time_limit: Option<f64>,
+    /// Bytes the Lua state may allocate (strings, tables, closures); `None`: no limit.
+    pub lua_memory_limit: Option<usize>,
 }
 
 impl SessionOptions {
@@ -54,6 +61,9 @@ impl Default for SessionOptions {
             soft_settings: grsh_engine::FrameSettings::new(),
             frame: crate::FrameInfo::default(),
             tile: None,
+            sandbox: false,
+            time_limit: None,
+            lua_memory_limit: None,
         }
     }
 }
@@ -115,6 +125,7 @@ impl Session {
     pub fn new(registry: Arc<Registry>, options: SessionOptions) -> Result<Session, ScriptError> {
         let lua =
             Lua::new_with(StdLib::ALL_SAFE, LuaOptions::default()).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let memory_limit = options.lua_memory_limit;
         lua.set_app_data(State {
             graph: SceneGraph::new(),
             era: EraTracker::new(options.era),
@@ -125,6 +136,15 @@ impl Session {
             inputs: Vec::new(),
         });
         gr::register(&lua).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let setup = || -> mlua::Result<()> {
+            crate::sandbox::text_only(&lua)?;
+            crate::sandbox::register(&lua, &lua.globals().get::<mlua::Table>("gr")?)?;
+            if let Some(bytes) = memory_limit {
+                lua.set_memory_limit(bytes)?;
+            }
+            Ok(())
+        };
+        setup().map_err(|e| ScriptError::Setup(e.to_string()))?;
         Ok(Session { lua })
     }
 
@@ -139,6 +159,14 @@ impl Session {
             _ => PathBuf::from("."),
         };
         self.prepare(path, &dir, args).map_err(|e| ScriptError::Setup(e.to_string()))?;
+        let (sandbox, time_limit) =
+            self.lua.app_data_ref::<State>().map_or((false, None), |st| (st.options.sandbox, st.options.time_limit));
+        if sandbox {
+            crate::sandbox::confine(&self.lua, &dir).map_err(ScriptError::Setup)?;
+        }
+        if let Some(seconds) = time_limit {
+            crate::sandbox::limit_time(&self.lua, seconds).map_err(ScriptError::Setup)?;
+        }
         if let Some(mut st) = self.lua.app_data_mut::<State>() {
             st.script_dir = dir;
             st.inputs.push(path.to_path_buf());
@@ -156,9 +184,21 @@ impl Session {
         } else {
             &source
         };
+        // Lua's bytecode loader trusts its input (mutated bytecode crashes), so scripts are
+        // text only; Lua tells a binary chunk by its first byte, ESC.
+        if body.first() == Some(&0x1b) {
+            return Err(ScriptError::Lua {
+                message: format!(
+                    "{}: binary (precompiled) Lua chunks are refused; grsh runs Lua source text only",
+                    path.display()
+                ),
+                traceback: None,
+            });
+        }
         let result = self
             .lua
             .load(body)
+            .set_mode(mlua::chunk::ChunkMode::Text)
             .set_name(format!("@{}", path.display()))
             .call::<MultiValue>(MultiValue::from_iter(argv));
         let returned = result.map_err(lua_error)?;
@@ -302,8 +342,34 @@ fn lua_error(e: mlua::Error) -> ScriptError {
                 m.clone()
             }
         }
-        mlua::Error::MemoryError(m) => format!("out of memory: {m}"),
+        mlua::Error::MemoryError(m) => format!(
+            "out of memory: {m} (the script's Lua data reached the memory budget of {}; see --memory-limit)",
+            grsh_engine::budget::human(grsh_engine::budget::limit() as f64)
+        ),
         other => other.to_string(),
     };
+    let message = locate_from_traceback(message, traceback.as_deref());
     ScriptError::Lua { message, traceback }
+}
+
+/// Errors mlua raises itself (a method called with a dot, an argument that does not
+/// convert) carry no position; the first script frame of the traceback says where, and
+/// goes in front as `file:line:` like every other error's.
+fn locate_from_traceback(message: String, traceback: Option<&str>) -> String {
+    let has_location = message.split_once(": ").is_some_and(|(head, _)| {
+        head.rsplit_once(':').is_some_and(|(file, line)| !file.is_empty() && line.parse::<u32>().is_ok())
+    });
+    let Some(tb) = traceback.filter(|_| !has_location) else { return message };
+    let frame = tb.lines().map(str::trim).find_map(|l| {
+        let (file, rest) = l.split_once(':')?;
+        let (line, _) = rest.split_once(':')?;
+        (file != "[C]" && !file.starts_with("__mlua") && line.parse::<u32>().is_ok()).then(|| format!("{file}:{line}"))
+    });
+    let Some(at) = frame else { return message };
+    let hint = if message.contains("bad argument `self`") {
+        " (a method is called with a colon: node:translate(...), not node.translate(...))"
+    } else {
+        ""
+    };
+    format!("{at}: {message}{hint}")
 }

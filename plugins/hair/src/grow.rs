@@ -495,6 +495,7 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
         None => Layout::plan(spec)?.follicles(spec),
     };
     let follicle_count = follicles.len() as u64;
+    check_budget(follicle_count, spec.segments)?;
     let (follicles, clip) = clip_roots(spec, &fields.clip, follicles, &mut clock)?;
     let removed = follicle_count - follicles.len() as u64;
     let guides = spec.guides as usize;
@@ -503,6 +504,7 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
     } else {
         grow_kept(spec, fields, colliders, follicles, &clip, &mut clock)?
     };
+    check_representable(&strands)?;
     let stats = &mut strands.stats;
     stats.follicles = follicle_count;
     stats.removed += removed;
@@ -511,6 +513,40 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
     stats.script_calls = clock.calls;
     stats.script_rows = clock.rows;
     Ok(strands)
+}
+
+/// Checks `strands` strands of `segments` segments against the memory budget
+/// ([`grsh_engine::budget`]) before their follicles and points are allocated.
+pub(crate) fn check_budget(strands: u64, segments: u32) -> Result<()> {
+    // A point costs its f64 position while growing, the f32 curve point and radius, and
+    // the per-joint colours, depths and sort keys a frame makes of it; a follicle
+    // about as much again.
+    const BYTES_PER_POINT: f64 = 96.0;
+    grsh_engine::budget::check(
+        &format!("{strands} strands of {segments} segments"),
+        strands as f64 * (f64::from(segments) + 2.0) * BYTES_PER_POINT,
+        "lower `density` or `segments`",
+    )
+}
+
+/// Strands are drawn and written in single precision: a point beyond what it holds (from
+/// a huge `length` or `force`) would become infinite there, and then NaN, so growth
+/// stops with an error naming the strand's follicle instead.
+fn check_representable(strands: &Strands) -> Result<()> {
+    const LIMIT: f64 = f32::MAX as f64;
+    let bad = strands.points.par_iter().position_first(|p| !(p.is_finite() && p.abs().max_element() <= LIMIT));
+    let Some(i) = bad else { return Ok(()) };
+    let strand = strands.starts.partition_point(|&start| start as usize <= i).saturating_sub(1);
+    let Some(follicle) = strands.follicles.get(strand) else {
+        return Err(param_error(format!("strand {strand} grew a point that is not finite in single precision")));
+    };
+    Err(param_error(format!(
+        "the strand of {} grew to {{{:.4e}, {:.4e}, {:.4e}}}, which single precision (at most {LIMIT:.3e}) cannot hold; check its `length` and `force`",
+        follicle_words(follicle),
+        strands.points[i].x,
+        strands.points[i].y,
+        strands.points[i].z
+    )))
 }
 
 /// Grows a strand from each of `follicles` (their roots already kept by `clip`).
