@@ -534,7 +534,15 @@ pub(crate) fn check_budget(strands: u64, segments: u32) -> Result<()> {
 /// stops with an error naming the strand's follicle instead.
 fn check_representable(strands: &Strands) -> Result<()> {
     const LIMIT: f64 = f32::MAX as f64;
-    let bad = strands.points.par_iter().position_first(|p| !(p.is_finite() && p.abs().max_element() <= LIMIT));
+    let bad_point = |p: &DVec3| !(p.is_finite() && p.abs().max_element() <= LIMIT);
+    // Chunks, not points, are rayon's items: per item, `position_first` costs more than
+    // the test itself (a point at a time it took a third of a constant-force groom's
+    // growth time).
+    const CHUNK: usize = 8192;
+    let bad = strands.points.par_chunks(CHUNK).position_first(|c| c.iter().any(bad_point)).and_then(|k| {
+        let start = k * CHUNK;
+        strands.points[start..].iter().position(bad_point).map(|i| start + i)
+    });
     let Some(i) = bad else { return Ok(()) };
     let strand = strands.starts.partition_point(|&start| start as usize <= i).saturating_sub(1);
     let Some(follicle) = strands.follicles.get(strand) else {
