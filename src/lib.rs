@@ -157,7 +157,8 @@ enum HairLevel {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Print the project's speed figures: rays, hair growth, the hair frame.
+    /// Print the project's speed figures: rays, hair growth, the hair frame, the face demo;
+    /// `pbr` (against Mitsuba 3) and `cluster` (on Slurm) on request.
     ///
     /// `rays`: CS488's nonhier.lua (1 sample per pixel) and macho-cows.lua (4 samples) at
     /// 512x512 — the whole process's wall time from start to PNG written, the
@@ -166,7 +167,11 @@ enum Command {
     /// with a Lua force field and with a constant force — time from script to strands,
     /// strands/s, segments/s, share of time inside Lua. `frame`: the standard hair frame
     /// on the CC0 head at 512x512 — whole process and each stage (shadow cube, ray
-    /// tracing, hair lighting, sort, draw, ...).
+    /// tracing, hair lighting, sort, draw, ...). `pbr`: grsh's path tracer and Mitsuba 3
+    /// side by side, each a whole process on the same scene file (the reference ball and
+    /// swatch, the face demo's bob): time, peak memory, their ratio, the error, and curve
+    /// rays per second against bare Embree. `cluster`: one process against tiles as
+    /// Slurm array tasks.
     Bench(bench::BenchArgs),
 
     /// Put tiles together: every image whose tiles (NAME.tile-I-of-N.grtile, from
