@@ -1,6 +1,6 @@
 //! Build-time facts for the `grsh` binary and its end-to-end tests.
 //!
-//! 1. Adds Embree's library folder to the rpath, and the binary's own folder after it. `grsh-embree`'s build script finds
+//! 1. Adds `$ORIGIN/../lib/grsh` and `$ORIGIN` to the rpath, then Embree's library folder. `grsh-embree`'s build script finds
 //!    Embree 4 (system, `EMBREE_DIR`, or the copy that `scripts/fetch-embree.sh` keeps in a
 //!    cache folder) and publishes the folder as `DEP_EMBREE4_LIBDIR`. Cargo passes link
 //!    arguments only to the package whose build script prints them, so each package that
@@ -9,13 +9,16 @@
 //!    with the project's CI, not with a user's clone, and tests that need them report
 //!    themselves ignored, by name and with the reason, where they are absent.
 fn main() {
+    // First the folders beside the binary: an installed grsh (`scripts/install.sh`, which
+    // copies Embree and TBB to PREFIX/lib/grsh) and a copy on a cluster's shared file
+    // system find their own libraries, for any user, without the building user's cache.
+    // They come before the cache so that an installed binary never depends on it.
+    println!("cargo:rustc-link-arg=-Wl,-rpath,$ORIGIN/../lib/grsh");
+    println!("cargo:rustc-link-arg=-Wl,-rpath,$ORIGIN");
     println!("cargo:rerun-if-env-changed=DEP_EMBREE4_LIBDIR");
     if let Ok(dir) = std::env::var("DEP_EMBREE4_LIBDIR") {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
     }
-    // Then the binary's own folder: a copy of grsh on a cluster's shared file system finds
-    // the Embree and TBB libraries copied beside it, on nodes that lack the build's cache.
-    println!("cargo:rustc-link-arg=-Wl,-rpath,$ORIGIN");
     println!("cargo:rustc-check-cfg=cfg(has_cs488)");
     let manifest = std::path::PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap_or_default());
     let cs488 = manifest.join("../shared/cs488");

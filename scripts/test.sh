@@ -11,3 +11,6 @@ echo "== cargo clippy" >&2
 cargo clippy --release --workspace --all-targets --locked -- -D warnings
 echo "== cargo test" >&2
 cargo test --release --workspace --locked
+# Every fuzz target for 30 s (src/bin/grsh-fuzz.rs): a crash, an abort or a reader that
+# returns what it promises never to return fails the run, with the input in fuzz/crashes/.
+bash scripts/fuzz.sh 30

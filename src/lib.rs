@@ -568,8 +568,9 @@ fn run_frame(
                 })?;
                 files.extend(session.take_renders().into_iter().map(|r| r.file));
             }
-            // `image:save` and `node:write_strands` write files too.
-            None if !options.quiet && grsh_engine::output::files_written() == 0 => {
+            // `image:save` and `node:write_strands` write files too, and a script that ran
+            // a window did what it was for.
+            None if !options.quiet && grsh_engine::output::files_written() == 0 && grsh_ui::windows_run() == 0 => {
                 eprintln!("grsh: {} made no gr.render call, so no image was written", script.display())
             }
             None => {}

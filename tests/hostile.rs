@@ -373,6 +373,30 @@ fn memory_budgets_are_errors_not_aborts() {
         ("gr.hair('h', {radii = {1, 1, 1}})", &["--memory-limit", "1M"], &["16 segments", "budget of 1.0 MiB"]),
         ("local t = {} for i = 1, 1e9 do t[i] = i end", &["--memory-limit", "64M"], &["out of memory", "64.0 MiB"]),
         ("local s = string.rep('x', 1e10)", &[], &["too large"]),
+        // Six 16384² maps per light, per thread, for three lights: tens of GiB.
+        (
+            "root = gr.node('r') h = gr.hair('h', {density = 50, segments = 4}) root:add_child(h) \
+             local l = gr.light({0, 5, 5}, {1, 1, 1}, {1, 0, 0}) \
+             gr.render(root, 'sc.png', 8, 8, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0, 0, 0}, {l, l, l}, \
+             {renderer = 'hybrid', shadows = 'shadow-cube', resolution = 16384})",
+            &[],
+            &["the shadow cube (3 lights, 16384² texels a face)", "lower `resolution`", "--memory-limit"],
+        ),
+        // One hair under 400 parents, written as one file: 400 copies of its points.
+        (
+            "root = gr.node('r') h = gr.hair('h', {density = 2000, segments = 16}) \
+             for i = 1, 400 do local n = gr.node('n' .. i) n:add_child(h) root:add_child(n) end \
+             h:write_strands('all.txt', root)",
+            &["--memory-limit", "256M"],
+            &["writing the 400 occurrences of `h`", "budget of 256.0 MiB"],
+        ),
+        // A clipping function that returns a thousand planes for every follicle.
+        (
+            "local many = {} for i = 1, 1000 do many[i] = {{0, -1000, 0}, {0, -1, 0}} end \
+             gr.hair('h', {density = 2000, clip = function() return many end})",
+            &["--memory-limit", "64M"],
+            &["the clipping planes of `clip` function", "return fewer planes"],
+        ),
     ];
     for (i, (code, flags, expected)) in cases.iter().enumerate() {
         let name = format!("b{i}.lua");
@@ -411,4 +435,33 @@ fn errors_mlua_raises_itself_name_the_line() {
     );
     let err = run_fail(s.path(), &["px.lua"]);
     assert!(err.contains("px.lua:3: bad argument"), "{err}");
+}
+
+#[test]
+fn inputs_that_are_not_files_say_what_they_are() {
+    let s = Scratch::new("inputs");
+    std::fs::create_dir_all(s.path().join("folder.obj")).unwrap();
+    std::os::unix::fs::symlink("loop.obj", s.path().join("loop.obj")).unwrap();
+    assert!(Command::new("mkfifo").arg(s.path().join("fifo.obj")).status().unwrap().success());
+    let cases = [
+        ("gr.mesh('m', 'folder.obj')", "`folder.obj` is a folder, not a file"),
+        ("gr.mesh('m', '/dev/zero')", "`/dev/zero` is not a regular file"),
+        ("gr.mesh('m', 'fifo.obj')", "`fifo.obj` is not a regular file"),
+        ("gr.mesh('m', 'loop.obj')", "cannot read `loop.obj`"),
+        ("gr.curves('c', 'folder.obj')", "`folder.obj` is a folder, not a file"),
+        ("gr.mesh('m', 'absent.obj')", "cannot find OBJ file `absent.obj`"),
+    ];
+    for (i, (code, expected)) in cases.iter().enumerate() {
+        let name = format!("i{i}.lua");
+        s.write(&name, &format!("{code}\n"));
+        let err = run_fail(s.path(), &[&name]);
+        assert!(err.contains(expected) && err.contains(&format!("{name}:1:")), "{code}: {err}");
+    }
+    // A file name that is not UTF-8 opens the file it names.
+    use std::os::unix::ffi::OsStringExt;
+    let odd = std::ffi::OsString::from_vec(b"bad\xff.obj".to_vec());
+    std::fs::write(s.path().join(&odd), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    s.write("odd.lua", "m = gr.mesh('m', 'bad\\255.obj') print('loaded')\n");
+    let out = run_ok(s.path(), &["odd.lua"]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("loaded"), "{}", stderr(&out));
 }

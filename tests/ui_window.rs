@@ -132,4 +132,7 @@ print('bye')
     app.child.0.stdout.take().unwrap().read_to_string(&mut stdout).unwrap();
     assert!(status.success(), "grsh exited with {status}; stderr:\n{}", app.log());
     assert!(stdout.contains("bye"), "win:run() did not return normally; stdout: {stdout}");
+    // A script that ran a window did its work: the shell does not complain that it wrote
+    // no image.
+    assert!(!app.log().contains("made no gr.render call"), "stderr:\n{}", app.log());
 }

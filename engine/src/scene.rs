@@ -244,14 +244,24 @@ impl SceneGraph {
     }
 
     /// Whether `to` is reachable from `from` following child links.
+    ///
+    /// It costs the size of `from`'s subgraph, not of the whole graph: `add_child` asks it
+    /// on every call, and a script that adds a million leaves to a root must stay linear
+    /// (a visited table the size of the graph made it quadratic: 1M calls took 12 s).
     fn reaches(&self, from: NodeId, to: NodeId) -> bool {
-        let mut seen = vec![false; self.nodes.len()];
+        if from == to {
+            return true;
+        }
+        if self.node(from).children.is_empty() {
+            return false;
+        }
+        let mut seen = std::collections::HashSet::new();
         let mut stack = vec![from];
         while let Some(n) = stack.pop() {
             if n == to {
                 return true;
             }
-            if std::mem::replace(&mut seen[n.0 as usize], true) {
+            if !seen.insert(n) {
                 continue;
             }
             stack.extend(self.node(n).children.iter().copied());

@@ -5,6 +5,9 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+/// At most this many points are searched one by one: cheaper than the shells.
+const BRUTE_FORCE_POINTS: usize = 32;
+
 /// Points bucketed into cubic cells; [`PointGrid::nearest`] searches outwards shell by
 /// shell until no nearer point can lie further out.
 #[derive(Clone, Debug)]
@@ -58,6 +61,24 @@ impl PointGrid {
             return;
         }
         let q = ((p - self.origin) / self.cell).floor();
+        // A few points, or a query outside the grid's box (a degenerate grid of one guide
+        // is a box of one tiny cell, and a root a metre away is then 10^8 cells out),
+        // would make the shell search below walk millions of empty shells: every point
+        // is looked at instead.
+        let reach = (self.extent + 2) as f64;
+        // Written so that a NaN query (never produced today) also takes the safe path.
+        let inside = q.abs().max_element() <= reach;
+        if self.points.len() <= BRUTE_FORCE_POINTS || !inside {
+            for (i, point) in self.points.iter().enumerate() {
+                let d = (*point - p).length_squared();
+                if out.len() < k || (d, i as u32) < out[out.len() - 1] {
+                    let at = out.partition_point(|e| *e < (d, i as u32));
+                    out.insert(at, (d, i as u32));
+                    out.truncate(k);
+                }
+            }
+            return;
+        }
         let c = (q.x as i32, q.y as i32, q.z as i32);
         // The point's distance outside the grid's box, in cells, bounds how far to look.
         let mut r = 0i32;
@@ -119,5 +140,23 @@ mod tests {
             brute.sort_by(|a, b| a.partial_cmp(b).unwrap());
             assert_eq!(out, brute[..3].to_vec());
         }
+    }
+
+    /// Found by grsh-fuzz: `gr.hair{guides = 1, ...}` made a grid of one point, whose cell
+    /// is a nanometre wide, and every root a unit away searched 10^9 shells.
+    #[test]
+    fn a_degenerate_grid_answers_distant_queries_at_once() {
+        let grid = PointGrid::new(vec![DVec3::new(0.0, 1.0, 0.0)], 4.0);
+        let mut out = Vec::new();
+        let started = std::time::Instant::now();
+        grid.nearest(DVec3::new(1.0, 0.0, 0.0), 3, &mut out);
+        assert_eq!(out, vec![(2.0, 0)]);
+        let many: Vec<DVec3> = (0..100).map(|i| DVec3::new(i as f64 * 1e-12, 0.0, 0.0)).collect();
+        let grid = PointGrid::new(many, 4.0);
+        grid.nearest(DVec3::new(5.0, 5.0, 5.0), 2, &mut out);
+        assert_eq!(out.len(), 2);
+        grid.nearest(DVec3::splat(1e300), 2, &mut out);
+        assert_eq!(out.len(), 2);
+        assert!(started.elapsed().as_secs_f64() < 1.0);
     }
 }

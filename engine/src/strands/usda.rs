@@ -1258,18 +1258,26 @@ impl Reader<'_> {
             .map(|o| self.resolve(o, p.opacity_indices.as_ref(), sizes, Interp::Constant, "primvars:displayOpacity"))
             .transpose()?;
         if let (Some(w), Some(src)) = (&widths, widths_source) {
-            if let Some(bad) = w.values.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
-                return Err(self.fail(src.line, format!("the width {bad} is not a finite, non-negative number")));
+            // Values are kept in single precision: 1e39 is finite as read and infinite as kept.
+            if let Some(bad) = w.values.iter().find(|v| !((**v as f32).is_finite() && **v >= 0.0)) {
+                return Err(self.fail(
+                    src.line,
+                    format!("the width {bad} is not a non-negative number that single precision holds"),
+                ));
             }
         }
         if let (Some(c), Some(src)) = (&colours, &p.colours) {
-            if c.values.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(self.fail(src.line, "a colour in `primvars:displayColor` is not finite"));
+            if c.values.iter().flatten().any(|v| !(*v as f32).is_finite()) {
+                return Err(
+                    self.fail(src.line, "a colour in `primvars:displayColor` is not finite (in single precision)")
+                );
             }
         }
         if let (Some(o), Some(src)) = (&opacity, &p.opacity) {
-            if o.values.iter().any(|v| !v.is_finite()) {
-                return Err(self.fail(src.line, "a value of `primvars:displayOpacity` is not finite"));
+            if o.values.iter().any(|v| !(*v as f32).is_finite()) {
+                return Err(
+                    self.fail(src.line, "a value of `primvars:displayOpacity` is not finite (in single precision)")
+                );
             }
         }
         let scale = DMat3::from_mat4(world).determinant().abs().cbrt();

@@ -129,6 +129,16 @@ impl<'a> Args<'a> {
         }
     }
 
+    /// A file name, byte for byte: a Lua string need not be UTF-8, and neither need a
+    /// file's name (`gr.mesh('m', 'bad\255.obj')` must open that file).
+    pub fn path(&self, i: usize) -> mlua::Result<std::path::PathBuf> {
+        use std::os::unix::ffi::OsStrExt;
+        match self.value(i) {
+            Value::String(s) => Ok(std::path::PathBuf::from(std::ffi::OsStr::from_bytes(&s.as_bytes()))),
+            _ => Err(self.bad(i, "a string")),
+        }
+    }
+
     pub fn number(&self, i: usize) -> mlua::Result<f64> {
         match as_number(self.value(i)) {
             Some(x) => representable(x).map_err(|what| self.bad(i, &what)),

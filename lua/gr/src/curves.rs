@@ -53,7 +53,7 @@ fn curves(lua: &Lua, a: MultiValue) -> mlua::Result<crate::gr::NodeRef> {
     const FNAME: &str = "gr.curves";
     let a = Args::between(lua, FNAME, &["name", "hair file name", "options {radius = r}"], 2, a)?;
     let name = a.string(0)?;
-    let file = a.string(1)?;
+    let file = a.path(1)?;
     let mut options = ReadOptions::default();
     match a.value(2) {
         Value::Nil => {}
@@ -80,9 +80,9 @@ fn curves(lua: &Lua, a: MultiValue) -> mlua::Result<crate::gr::NodeRef> {
         other => return Err(a.bad(2, &format!("an options table {{radius = r}}, got {}", describe(other)))),
     }
     // Refuse write-only and unknown formats before looking for the file.
-    let format = StrandFormat::from_path(Path::new(&file)).map_err(|e| located(lua, format!("{FNAME}: {e}")))?;
+    let format = StrandFormat::from_path(&file).map_err(|e| located(lua, format!("{FNAME}: {e}")))?;
     if !format.is_readable() {
-        let e = read_strands_with(Path::new(&file), &options).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = read_strands_with(&file, &options).err().map(|e| e.to_string()).unwrap_or_default();
         return Err(located(lua, format!("{FNAME}: {e}")));
     }
     let path = resolve_input(lua, FNAME, "hair file", &file)?;
@@ -93,22 +93,67 @@ fn curves(lua: &Lua, a: MultiValue) -> mlua::Result<crate::gr::NodeRef> {
     Ok(crate::gr::NodeRef(id))
 }
 
-/// Input files (OBJ meshes, hair files) are looked up relative to the working directory
-/// first, then to the script's folder.
-pub(crate) fn resolve_input(lua: &Lua, fname: &str, what: &str, name: &str) -> mlua::Result<PathBuf> {
-    let direct = PathBuf::from(name);
-    if direct.is_file() {
-        return Ok(direct);
+/// What is at an input path.
+enum Candidate {
+    File(PathBuf),
+    Missing,
+    /// Something is there but cannot be read as a file: why, in words.
+    Unusable(String),
+}
+
+fn candidate(path: &Path) -> Candidate {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => Candidate::File(path.to_path_buf()),
+        Ok(m) if m.is_dir() => Candidate::Unusable(format!("`{}` is a folder, not a file", path.display())),
+        Ok(_) => Candidate::Unusable(format!(
+            "`{}` is not a regular file (a device, FIFO or socket), so it is not read",
+            path.display()
+        )),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Candidate::Missing,
+        Err(e) => Candidate::Unusable(format!("cannot read `{}`: {e}", path.display())),
     }
+}
+
+/// Whether anything at all is at `name` as an input would be looked up (a file, or a
+/// folder, device or broken path that [`resolve_input`] would explain).
+pub(crate) fn input_exists(lua: &Lua, name: &Path) -> bool {
+    let direct = name.to_path_buf();
+    let beside = state(lua).map(|st| st.script_dir.join(name)).ok();
+    !matches!(candidate(&direct), Candidate::Missing)
+        || (direct.is_relative() && beside.is_some_and(|b| !matches!(candidate(&b), Candidate::Missing)))
+}
+
+/// Input files (OBJ meshes, hair files) are looked up relative to the working directory
+/// first, then to the script's folder. Something there that is not a regular file (a
+/// folder, `/dev/zero`, a symbolic link loop) is an error that says what it is, not "cannot
+/// find".
+pub(crate) fn resolve_input(lua: &Lua, fname: &str, what: &str, name: impl AsRef<Path>) -> mlua::Result<PathBuf> {
+    let name = name.as_ref();
+    let direct = name.to_path_buf();
     let script_dir = state(lua)?.script_dir.clone();
     let beside = script_dir.join(name);
-    if direct.is_relative() && beside.is_file() {
-        return Ok(beside);
+    let mut candidates = vec![candidate(&direct)];
+    if direct.is_relative() {
+        candidates.push(candidate(&beside));
+    }
+    let mut unusable = None;
+    for c in candidates {
+        match c {
+            Candidate::File(p) => return Ok(p),
+            Candidate::Unusable(why) => {
+                unusable.get_or_insert(why);
+            }
+            Candidate::Missing => {}
+        }
+    }
+    if let Some(why) = unusable {
+        return Err(located(lua, format!("{fname}: {what}: {why}")));
     }
     Err(located(
         lua,
         format!(
-            "{fname}: cannot find {what} `{name}` (looked in the working directory and in {})",
+            "{fname}: cannot find {what} `{}` (looked in the working directory and in {})",
+            name.display(),
             script_dir.display()
         ),
     ))
@@ -205,7 +250,26 @@ pub(crate) fn write_strands(lua: &Lua, id: NodeId, a: MultiValue) -> mlua::Resul
     let (curves, world) = if worlds.len() == 1 {
         (curves, worlds[0])
     } else {
-        // Several occurrences: one set of strands in world space, occurrence after occurrence.
+        // Several occurrences: one set of strands in world space, occurrence after occurrence,
+        // which a hair under 10,000 parents makes 10,000 times as big: checked first.
+        let copies = worlds.len() as f64;
+        let points = curves.points.len() as f64 * copies;
+        let bytes = copies
+            * (curves.points.len() as f64 * 16.0
+                + curves.strand_count() as f64 * 20.0
+                + curves.point_colours.len() as f64 * 12.0);
+        grsh_engine::budget::check(
+            &format!("writing the {} occurrences of `{name}` ({points} points)", worlds.len()),
+            bytes,
+            "write fewer occurrences (a root nearer the hair) or thinner hair",
+        )
+        .map_err(|e| fail(e.to_string()))?;
+        if points >= u32::MAX as f64 {
+            return Err(fail(format!(
+                "the {} occurrences of `{name}` hold {points} points, more than a strand file's 2^32 - 1",
+                worlds.len()
+            )));
+        }
         (Arc::new(occurrences(&curves, &worlds)), DMat4::IDENTITY)
     };
     let info = (format == StrandFormat::Pbrt).then(|| strand_material(material.as_ref(), &curves));

@@ -1,7 +1,7 @@
 //! `gr.mesh` in the forms of every era: OBJ files, inline vertex and face tables, and the
 //! A3 `(meshId, name)` form with its built-in cube and sphere.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use grsh_engine::glam::Vec3;
@@ -30,20 +30,21 @@ pub(crate) fn mesh(lua: &Lua, a: MultiValue) -> mlua::Result<NodeRef> {
     let a = Args::exact(lua, "gr.mesh", &["name", "OBJ file name"], a)?;
     let first = a.string(0)?;
     let second = a.string(1)?;
+    let second_path = a.path(1)?;
     if !second.to_ascii_lowercase().ends_with(".obj") {
-        if let Some(node) = a3_mesh(lua, &first, &second)? {
+        if let Some(node) = a3_mesh(lua, &first, &second, &second_path)? {
             return Ok(node);
         }
     }
     note(lua, Era::Modern, "gr.mesh of an OBJ file")?;
-    let path = resolve_obj(lua, &second)?;
+    let path = resolve_obj(lua, &second_path)?;
     load_mesh(lua, first, path)
 }
 
 /// The A3 form `gr.mesh(meshId, name)`: `meshId.obj` where OBJ files are found, else the
 /// built-in unit cube or sphere. `None` when it is neither and `name` is an OBJ file (an
 /// A4 call whose file lacks the `.obj` extension).
-fn a3_mesh(lua: &Lua, id: &str, name: &str) -> mlua::Result<Option<NodeRef>> {
+fn a3_mesh(lua: &Lua, id: &str, name: &str, name_path: &Path) -> mlua::Result<Option<NodeRef>> {
     let file = format!("{id}.obj");
     let found = crate::curves::resolve_input(lua, "gr.mesh", "OBJ file", &file).ok();
     let builtin: Option<Arc<dyn Primitive>> = match id {
@@ -51,7 +52,7 @@ fn a3_mesh(lua: &Lua, id: &str, name: &str) -> mlua::Result<Option<NodeRef>> {
         "sphere" => Some(Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0))),
         _ => None,
     };
-    if found.is_none() && builtin.is_none() && resolve_obj(lua, name).is_ok() {
+    if found.is_none() && builtin.is_none() && crate::curves::input_exists(lua, name_path) {
         return Ok(None);
     }
     note(lua, Era::Modern, "the A3 form gr.mesh(meshId, name)")?;
@@ -115,6 +116,6 @@ fn inline_mesh(a: &Args<'_>) -> mlua::Result<MeshPrimitive> {
 }
 
 /// OBJ paths are relative to the working directory first, then to the script's folder.
-fn resolve_obj(lua: &Lua, name: &str) -> mlua::Result<PathBuf> {
+fn resolve_obj(lua: &Lua, name: &Path) -> mlua::Result<PathBuf> {
     crate::curves::resolve_input(lua, "gr.mesh", "OBJ file", name)
 }

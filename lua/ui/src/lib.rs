@@ -199,6 +199,7 @@ impl UiWindow {
     /// Opens the window and runs until it is closed or a callback quits.
     pub fn run(&self) -> Result<(), String> {
         self.0.borrow_mut().quit = false;
+        WINDOWS_RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         LOOP.with(|cell| {
             let mut slot = cell.borrow_mut();
             if slot.is_none() {
@@ -220,6 +221,15 @@ impl UiWindow {
             }
         })
     }
+}
+
+/// Windows run so far in this process: a script that showed a window did its work even
+/// if it wrote no image (the shell says nothing about a missing `gr.render` then).
+static WINDOWS_RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many times a window was run in this process.
+pub fn windows_run() -> usize {
+    WINDOWS_RUN.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 thread_local! {

@@ -214,6 +214,21 @@ fn clip_roots(
                     }
                     planes.push(plane);
                 }
+                // A function that returns a million planes for every follicle would fill the
+                // memory plane by plane: the planes kept so far are held to the budget (and
+                // to the u32 ranges that index them).
+                let bytes = (planes.len() * std::mem::size_of::<Plane>()) as f64;
+                grsh_engine::budget::check(
+                    &format!("the clipping planes of `clip` function {} ({} so far)", func.describe(), planes.len()),
+                    bytes,
+                    "return fewer planes per follicle",
+                )?;
+                if planes.len() >= u32::MAX as usize {
+                    return Err(param_error(format!(
+                        "`clip` function {} returned more than 2^32 - 1 planes in all",
+                        func.describe()
+                    )));
+                }
                 if root_kept(&f, &planes[start..]) {
                     ranges.push((start as u32, planes.len() as u32));
                     kept.push(f);

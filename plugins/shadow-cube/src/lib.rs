@@ -164,6 +164,18 @@ impl ShadowProviderFactory for ShadowCubeFactory {
         params: &StageParams,
     ) -> Result<Arc<dyn ShadowProvider>> {
         let (options, resolution) = ShadowCubeFactory::options(params)?;
+        // Six maps per light, plus one per face for each chunk drawn at once (one per
+        // thread), before anything is drawn: `resolution = 16384` with three lights is
+        // an error, not an abort.
+        if !occluders.is_empty() {
+            let maps = lights.len() as f64 * 6.0 * (1.0 + rayon::current_num_threads() as f64);
+            let bytes = maps * (resolution as f64).powi(2) * 4.0;
+            grsh_engine::budget::check(
+                &format!("the shadow cube ({} lights, {resolution}² texels a face)", lights.len()),
+                bytes,
+                "lower `resolution` (--shadow-resolution) or use fewer lights",
+            )?;
+        }
         Ok(Arc::new(ShadowCubes::build(lights, occluders, resolution, options)?))
     }
 }

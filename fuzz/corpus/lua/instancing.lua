@@ -1,0 +1,15 @@
+root = gr.node('root')
+leaf = gr.cube('leaf')
+for i = 1, 20 do
+  local n = gr.node('n' .. i)
+  n:translate(i, 0, 0)
+  n:rotate('y', i * 10)
+  n:add_child(leaf)
+  root:add_child(n)
+end
+m = gr.mesh('m', {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 1}}, {{0, 1, 2}, {1, 3, 2}})
+root:add_child(m)
+f = gr.frame(root, {0, 0, 30}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {}, {mode = 'preview'})
+img = f:render(6, 6)
+local r, g, b = img:pixel(1, 1)
+img:save('frame.png')

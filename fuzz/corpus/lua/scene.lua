@@ -1,0 +1,11 @@
+root = gr.node('root')
+head = gr.sphere('head')
+root:add_child(head)
+head:set_material(gr.material({0.8, 0.6, 0.5}, {0.2, 0.2, 0.2}, 20))
+hair = gr.hair('hair', {density = 50, segments = 6, length = 0.8, force = function(t, p, fx, fy, fz, x, y, z) return {0, -2, 0} end,
+  modifiers = {{'curl', {radius = 0.05, frequency = 4}}, {'taper', {}}}})
+head:add_child(hair)
+hair:set_material(gr.hair_material{eumelanin = 2})
+gr.render(root, 'out.png', 8, 8, {0, 0, 4}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {gr.light({2, 2, 4}, {1, 1, 1}, {1, 0, 0})}, {renderer = 'hybrid'})
+gr.render(root, 'out.exr', 8, 8, {0, 0, 4}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {gr.light({2, 2, 4}, {1, 1, 1}, {1, 0, 0})}, {renderer = 'path', samples = 2})
+hair:write_strands('out.txt')
