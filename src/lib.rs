@@ -110,8 +110,8 @@ struct RenderFlags {
     #[arg(long, value_name = "LEVEL", default_value = "full", value_parser = parse_hair, global = true)]
     hair: HairLevel,
 
-    /// Texels on a side of each depth map of a light's hair shadow cube [same as
-    /// --set resolution=N, where the frame uses the shadow cube].
+    /// Texels on a side of each face of a light's hair shadow maps (deep opacity or
+    /// the shadow cube) [same as --set resolution=N, where the frame has hair shadows].
     #[arg(long, value_name = "N", global = true)]
     shadow_resolution: Option<u32>,
 
@@ -323,6 +323,7 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
     r.add(grsh_groom::GroomPlugin)?;
     r.add(grsh_mesh_collider::MeshColliderPlugin)?;
     r.add(grsh_shadow_cube::ShadowCubePlugin)?;
+    r.add(grsh_deep_opacity::DeepOpacityPlugin)?;
     r.add(grsh_gl::GlPlugin)?;
     r.add(grsh_path::PathPlugin)?;
     r.set_default_accelerator("embree");
@@ -339,9 +340,9 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
     };
     r.register_preset(preset(
         "hybrid",
-        "the seed's composite, what gr.render draws: ray-traced surfaces with the hair's shadow-cube shadows, lit hair blended over them",
+        "the seed's composite, what gr.render draws: ray-traced surfaces with the hair's deep opacity shadows, lit hair blended over them",
         "raytracer",
-        Some("shadow-cube"),
+        Some("deep-opacity"),
         Some("gl-hair"),
     ))?;
     r.register_preset(preset(
@@ -360,9 +361,9 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
     ))?;
     r.register_preset(preset(
         "hair-lighting",
-        "the face demo's Hair Lighting: rasterised surfaces, every strand lit and shadow-cube shadowed, blended over them",
+        "the face demo's Hair Lighting: rasterised surfaces, every strand lit and deep-opacity shadowed, blended over them",
         "gl-preview",
-        Some("shadow-cube"),
+        Some("deep-opacity"),
         Some("gl-hair"),
     ))?;
     Ok(r)

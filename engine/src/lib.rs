@@ -13,6 +13,7 @@
 
 pub mod budget;
 pub mod camera;
+pub mod cube_faces;
 pub mod error;
 pub mod geometry;
 pub mod image;
