@@ -31,7 +31,7 @@ pub enum Suite {
     /// field and with a constant force.
     Hair,
     /// The standard hair frame: the standard groom on the CC0 head at 512², one light,
-    /// full hair lighting, a 6 × 512² shadow cube, the ray-traced head, the GL blend pass.
+    /// full hair lighting, 6 × 512² deep opacity maps, the ray-traced head, the GL blend pass.
     Frame,
     /// The face demo's frames (examples/face.lua, long hair, at its window's scene size):
     /// interactive preview frames while the head turns, Hair Lighting, Ray Trace.
@@ -383,7 +383,7 @@ fn frame(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessi
     let script = work.join("frame.lua");
     std::fs::write(&script, FRAME.replace("HEAD", &head.display().to_string())).map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    println!("\nthe standard hair frame (512², 1 light, 6 x 512² shadow cube), best and median of {runs} runs (load average {})", load_average());
+    println!("\nthe standard hair frame (512², 1 light, 6 x 512² deep opacity maps), best and median of {runs} runs (load average {})", load_average());
     println!("head mesh: built into grsh (examples/assets/head/head.obj), written to {}", head.display());
     let result = (|| -> Result<(), String> {
         let mut wall = Vec::new();
