@@ -3,6 +3,7 @@
 //! changes the image, Save image writes a PNG equal to the window's scene area, a style
 //! whose function fails leaves its error in the status line and the old hair on screen,
 //! Colour changes the hair's hue, Length regrows it, and Quit exits with status 0.
+//! (tests/face_mode_ui.rs checks that recolouring and regrowing keep Hair Lighting.)
 //!
 //! Set GRSH_TEST_SHOTS=DIR to keep the screenshots it compares.
 
@@ -203,15 +204,18 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     let dh = (h1 - h0).abs().min(360.0 - (h1 - h0).abs());
     assert!(n > 2000 && dh > 40.0, "the hair's hue went from {h0:.0}° to {h1:.0}° over {n} pixels");
 
-    // Length: the slider's left end regrows the hair at 0.3 of its length.
+    // Length: the slider's left end regrows the hair at 0.3 of its length, and (the window
+    // being in Hair Lighting since the button above) lights it again.
     app.menu(&x, "Parameters", "Length…");
-    wait_for("the length slider", 20, || app.rect("slider", "length"));
+    wait_for("the length slider", 20, || app.rect("slider", "× style length"));
     std::thread::sleep(Duration::from_millis(400));
-    let slider = app.rect("slider", "length").unwrap();
-    let lengths = app.rect("dialog", "Hair length").unwrap();
+    let slider = app.rect("slider", "× style length").unwrap();
+    let lengths = app.rect("dialog", "Hair length multiplier").unwrap();
     let (sx, sy) = ((slider.0 + 2).to_string(), (slider.1 + slider.3 / 2).to_string());
     x.xdotool(&["mousemove", "--window", &app.id, &sx, &sy, "mousedown", "1", "sleep", "0.15", "mouseup", "1"]);
-    wait_for("the shorter hair", 60, || app.status().filter(|t| t.contains("0.30× length:")).map(drop));
+    wait_for("the shorter hair", 60, || {
+        app.status().filter(|t| t.starts_with("hair lighting done") && t.contains("0.30× length")).map(drop)
+    });
     let shorter = settled(&x, &app, &scene);
     keep("7-shorter", &scene, &shorter);
     let cover = |rgb: &[u8]| blank(&blank(rgb, &scene, dialog), &scene, lengths);

@@ -42,19 +42,38 @@ impl Aabb {
     }
 }
 
-/// An indexed triangle mesh. Shading uses face normals on both sides (A4's rule), so no
-/// vertex normals are carried.
+/// An indexed triangle mesh, shaded on both sides. Without `normals` it is faceted: every
+/// renderer shades it with face normals (A4's rule, and what the course scenes expect).
+/// With them it is smooth: renderers shade with the normal interpolated from the hit's
+/// barycentric coordinates, but still offset rays and decide sides by the face normal, so
+/// smooth shading never lets light through the surface.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriangleMesh {
     pub positions: Vec<Vec3>,
     pub triangles: Vec<[u32; 3]>,
+    /// Shading normal of each vertex (parallel to `positions`, object space, any length
+    /// but not zero), or empty for face normals.
+    pub normals: Vec<Vec3>,
 }
 
 impl TriangleMesh {
-    /// Checks that every index is in range and every position is finite.
+    /// Checks that every index is in range, every position is finite and the normals,
+    /// when present, are one finite vector per vertex.
     pub fn validate(&self) -> Result<(), String> {
         if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
             return Err(format!("vertex {i} is not finite: {:?}", self.positions[i]));
+        }
+        if !self.normals.is_empty() {
+            if self.normals.len() != self.positions.len() {
+                return Err(format!(
+                    "the mesh has {} vertex normals for {} vertices",
+                    self.normals.len(),
+                    self.positions.len()
+                ));
+            }
+            if let Some(i) = self.normals.iter().position(|n| !n.is_finite()) {
+                return Err(format!("the normal of vertex {i} is not finite: {:?}", self.normals[i]));
+            }
         }
         let n = self.positions.len() as u32;
         for (t, tri) in self.triangles.iter().enumerate() {
@@ -67,6 +86,103 @@ impl TriangleMesh {
 
     pub fn bounds(&self) -> Aabb {
         self.positions.iter().fold(Aabb::EMPTY, |b, &p| b.include(p))
+    }
+
+    /// Whether renderers shade the mesh with vertex normals.
+    pub fn is_smooth(&self) -> bool {
+        !self.normals.is_empty()
+    }
+
+    /// The face normal of triangle `t` (`(b − a) × (c − a)`, not normalised).
+    pub fn face_normal(&self, t: usize) -> Vec3 {
+        let [a, b, c] = self.triangles[t].map(|i| self.positions[i as usize]);
+        (b - a).cross(c - a)
+    }
+
+    /// The shading normal at barycentric `(u, v)` of triangle `t`, where the point is
+    /// `(1 − u − v)·a + u·b + v·c` (Embree's convention): the vertex normals interpolated
+    /// and turned to the side of the face normal, or the face normal when the mesh has no
+    /// vertex normals or they cancel out there. Not normalised.
+    pub fn shading_normal(&self, t: usize, u: f32, v: f32) -> Vec3 {
+        let face = self.face_normal(t);
+        if self.normals.is_empty() {
+            return face;
+        }
+        let [a, b, c] = self.triangles[t].map(|i| self.normals[i as usize]);
+        let n = a * (1.0 - u - v) + b * u + c * v;
+        if !(n.length_squared() > 0.0) || !n.is_finite() {
+            return face;
+        }
+        // OBJ files may wind faces inconsistently with their normals; the side of the
+        // face normal is the one ray offsets and side tests use, so shading follows it.
+        if n.dot(face) < 0.0 {
+            -n
+        } else {
+            n
+        }
+    }
+
+    /// The mesh with smooth vertex normals computed from its faces: at each corner, the
+    /// unit normals of the faces around the vertex, weighted by their angle at the vertex
+    /// (so that how a surface is split into triangles does not tilt the normal). With
+    /// `crease_degrees`, a face only contributes to a corner of a face whose normal is
+    /// within that angle of its own, and a vertex on such a crease is split, so edges
+    /// sharper than the angle stay sharp. Degenerate faces contribute nothing; a vertex
+    /// whose faces all are degenerate gets its face normal at render time.
+    pub fn with_smooth_normals(&self, crease_degrees: Option<f32>) -> TriangleMesh {
+        let nv = self.positions.len();
+        let units: Vec<Vec3> = (0..self.triangles.len()).map(|t| self.face_normal(t).normalize_or_zero()).collect();
+        // Angle of each triangle at each of its corners.
+        let angle = |t: usize, k: usize| -> f32 {
+            let tri = self.triangles[t];
+            let p = self.positions[tri[k] as usize];
+            let e1 = (self.positions[tri[(k + 1) % 3] as usize] - p).normalize_or_zero();
+            let e2 = (self.positions[tri[(k + 2) % 3] as usize] - p).normalize_or_zero();
+            e1.dot(e2).clamp(-1.0, 1.0).acos()
+        };
+        let mut sums = vec![Vec3::ZERO; nv];
+        for (t, tri) in self.triangles.iter().enumerate() {
+            for (k, &i) in tri.iter().enumerate() {
+                sums[i as usize] += units[t] * angle(t, k);
+            }
+        }
+        let Some(crease) = crease_degrees.filter(|c| *c < 180.0) else {
+            let normals = sums.into_iter().map(Vec3::normalize_or_zero).collect();
+            return TriangleMesh { normals, ..self.clone() };
+        };
+        // Per corner: the faces around its vertex within the crease angle of its face.
+        let cos_crease = crease.max(0.0).to_radians().cos();
+        let mut around: Vec<Vec<(u32, u8)>> = vec![Vec::new(); nv];
+        for (t, tri) in self.triangles.iter().enumerate() {
+            for (k, &i) in tri.iter().enumerate() {
+                around[i as usize].push((t as u32, k as u8));
+            }
+        }
+        let mut out = TriangleMesh { positions: Vec::with_capacity(nv), triangles: Vec::new(), normals: Vec::new() };
+        let mut index: std::collections::HashMap<(u32, [u32; 3]), u32> = std::collections::HashMap::new();
+        out.triangles = self
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(t, tri)| {
+                tri.map(|i| {
+                    let mut n = Vec3::ZERO;
+                    for &(f, k) in &around[i as usize] {
+                        if units[f as usize].dot(units[t]) >= cos_crease || f as usize == t {
+                            n += units[f as usize] * angle(f as usize, k as usize);
+                        }
+                    }
+                    let n = n.normalize_or_zero();
+                    let key = (i, n.to_array().map(f32::to_bits));
+                    *index.entry(key).or_insert_with(|| {
+                        out.positions.push(self.positions[i as usize]);
+                        out.normals.push(n);
+                        (out.positions.len() - 1) as u32
+                    })
+                })
+            })
+            .collect();
+        out
     }
 
     /// The axis-aligned box from `min` to `min + size` as twelve triangles.
@@ -86,7 +202,7 @@ impl TriangleMesh {
         // it consistent helps previews that light one side only.
         let quads = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [3, 7, 6, 2], [0, 4, 7, 3], [1, 2, 6, 5]];
         let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-        TriangleMesh { positions, triangles }
+        TriangleMesh { positions, triangles, normals: Vec::new() }
     }
 }
 
@@ -259,6 +375,39 @@ mod tests {
             strand_colours: vec![[1.0; 4]; 2],
             ..Default::default()
         }
+    }
+
+    /// An octahedron: six vertices, eight faces meeting at 90° edges.
+    fn octahedron() -> TriangleMesh {
+        let positions = vec![Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
+        let triangles = vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+        TriangleMesh { positions, triangles, normals: Vec::new() }
+    }
+
+    #[test]
+    fn smooth_normals_point_along_the_vertex_of_a_symmetric_mesh_and_creases_split_vertices() {
+        let mesh = octahedron();
+        assert_eq!(mesh.shading_normal(0, 0.2, 0.3), mesh.face_normal(0));
+        let smooth = mesh.with_smooth_normals(None);
+        smooth.validate().unwrap();
+        assert_eq!(smooth.positions.len(), 6);
+        for (p, n) in smooth.positions.iter().zip(&smooth.normals) {
+            assert!((n.normalize() - *p).length() < 1e-5, "{p} {n}");
+        }
+        // At a corner, the shading normal is the vertex's.
+        let n = smooth.shading_normal(0, 0.0, 0.0).normalize();
+        assert!((n - Vec3::X).length() < 1e-5, "{n}");
+        // Faces meet at 90° (dihedral 109.47°, normals 70.5° apart): a 60° crease keeps
+        // every face flat, one vertex per face corner; a 120° one (more than the 109.5°
+        // between opposite faces at a vertex) smooths again.
+        let creased = mesh.with_smooth_normals(Some(60.0));
+        creased.validate().unwrap();
+        assert_eq!(creased.positions.len(), 24);
+        for t in 0..creased.triangles.len() {
+            let n = creased.shading_normal(t, 0.3, 0.3).normalize();
+            assert!((n - creased.face_normal(t).normalize()).length() < 1e-5);
+        }
+        assert_eq!(mesh.with_smooth_normals(Some(120.0)).positions.len(), 6);
     }
 
     #[test]

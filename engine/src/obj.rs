@@ -48,7 +48,59 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<TriangleMesh> {
         let line = nth_line_starting_with(bytes, "v", i).unwrap_or(1);
         return Err(fail(line, format!("vertex {} is not finite", i + 1)));
     }
+    // Vertex normals only when every face corner names one: tobj makes up an index for a
+    // corner without one (the previous corner's), which would shade with a wrong normal.
+    let with_normals =
+        models.iter().all(|m| !m.mesh.normals.is_empty() && m.mesh.normal_indices.len() == m.mesh.indices.len())
+            && every_corner_has_a_normal(bytes);
+    if with_normals {
+        mesh = with_vertex_normals(&models, &mesh);
+    }
     Ok(mesh)
+}
+
+/// Whether every `f` line's vertices all have the `v//vn` or `v/vt/vn` form.
+fn every_corner_has_a_normal(bytes: &[u8]) -> bool {
+    String::from_utf8_lossy(bytes).lines().all(|l| {
+        let mut words = l.split_whitespace();
+        words.next() != Some("f") || words.all(|w| w.split('/').nth(2).is_some_and(|n| !n.is_empty()))
+    })
+}
+
+/// The mesh with one vertex per distinct (position, normal) pair of the file's corners,
+/// so that normals are parallel to positions as [`TriangleMesh::normals`] wants. A file
+/// with one normal per position keeps its vertices; one with per-face normals on shared
+/// positions (hard edges) gets the position once per normal.
+fn with_vertex_normals(models: &[tobj::Model], faceted: &TriangleMesh) -> TriangleMesh {
+    let mut out = TriangleMesh::default();
+    let mut index = std::collections::HashMap::new();
+    let mut base = 0u32;
+    for (mi, m) in models.iter().enumerate() {
+        // A normal that is not finite counts as none: the face normal shades there.
+        let normals: Vec<Vec3> = m
+            .mesh
+            .normals
+            .chunks_exact(3)
+            .map(|n| Vec3::new(n[0], n[1], n[2]))
+            .map(|n| if n.is_finite() { n } else { Vec3::ZERO })
+            .collect();
+        let corners: Vec<u32> = m
+            .mesh
+            .indices
+            .iter()
+            .zip(&m.mesh.normal_indices)
+            .map(|(&v, &n)| {
+                *index.entry((base + v, mi, n)).or_insert_with(|| {
+                    out.positions.push(faceted.positions[(base + v) as usize]);
+                    out.normals.push(normals.get(n as usize).copied().unwrap_or(Vec3::ZERO));
+                    (out.positions.len() - 1) as u32
+                })
+            })
+            .collect();
+        out.triangles.extend(corners.chunks_exact(3).map(|t| [t[0], t[1], t[2]]));
+        base += (m.mesh.positions.len() / 3) as u32;
+    }
+    out
 }
 
 /// The 1-based line of the `n`th (0-based) line whose first word is `word`.
@@ -181,6 +233,29 @@ mod tests {
                 assert!((i as usize) < m.positions.len());
             }
         }
+    }
+
+    #[test]
+    fn vertex_normals_are_kept_per_corner_and_only_when_every_corner_has_one() {
+        // Two triangles sharing an edge, each corner with its own face's normal on one
+        // side and a shared normal on the edge: the shared edge keeps one vertex per
+        // distinct normal.
+        let m = parse(
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvn 0 0 1\nvn 0 0.6 0.8\n\
+             f 1//1 2//1 3//2\nf 2//1 4//1 3//2\n",
+        )
+        .unwrap();
+        assert!(m.is_smooth());
+        assert_eq!(m.positions.len(), 4);
+        assert_eq!(m.normals.len(), 4);
+        m.validate().unwrap();
+        let n = m.shading_normal(0, 0.0, 1.0);
+        assert!((n - Vec3::new(0.0, 0.6, 0.8)).length() < 1e-6, "{n}");
+        // A face without normals makes the whole file faceted.
+        let m = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\nf 1 2 3\n").unwrap();
+        assert!(!m.is_smooth());
+        let m = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        assert!(!m.is_smooth());
     }
 
     #[test]

@@ -66,7 +66,7 @@ impl MeshPrimitive {
                 triangles.push([face[0], face[i], face[i + 1]]);
             }
         }
-        let mesh = TriangleMesh { positions, triangles };
+        let mesh = TriangleMesh { positions, triangles, normals: Vec::new() };
         mesh.validate()?;
         Ok(MeshPrimitive::new(mesh))
     }

@@ -49,8 +49,13 @@ pub struct Hit {
     /// Which triangle, sphere, segment or custom part of the prototype was hit.
     pub part: u32,
     /// Geometric normal in world space, not normalised, on whichever side the geometry
-    /// defines; shading flips it towards the viewer.
+    /// defines; shading flips it towards the viewer. Renderers offset rays along it and
+    /// decide which side a direction is on by it.
     pub normal: Vec3,
+    /// The normal to shade with, world space, not normalised, on the side of `normal`:
+    /// a smooth mesh's interpolated vertex normal ([`crate::TriangleMesh::shading_normal`]),
+    /// otherwise `normal` itself.
+    pub shading_normal: Vec3,
 }
 
 /// One placed copy of a prototype.

@@ -156,7 +156,9 @@ function M.head()
            'examples/assets/head/)'):format(M.HEAD), 2)
   end
   f:close()
-  head = gr.mesh('head', M.HEAD)
+  -- Smooth: the head is a subdivision-style mesh without vertex normals, and face
+  -- normals show its facets and a light/dark seam down the face.
+  head = gr.mesh('head', M.HEAD, {smooth = true})
   head:set_material(gr.material({0.85, 0.64, 0.52}, {0.15, 0.12, 0.10}, 12))
   return head
 end

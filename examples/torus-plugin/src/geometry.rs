@@ -165,7 +165,7 @@ impl TorusGeometry {
                 triangles.push([b, d, c]);
             }
         }
-        TriangleMesh { positions, triangles }
+        TriangleMesh { positions, triangles, normals: Vec::new() }
     }
 }
 

@@ -207,6 +207,10 @@ impl<'w> App<'w> {
                 let image = Arc::new(image);
                 let current = self.win.0.borrow().epoch == job.epoch && id > self.shown_id;
                 if current {
+                    if self.layout.is_some() {
+                        // The test hook: which mode each picture on screen was rendered in.
+                        eprintln!("event done {id} {}", job.mode.preset());
+                    }
                     self.shown_id = id;
                     self.win.0.borrow_mut().set_image(image.clone(), job.output);
                     if job.mode == FrameMode::Preview {

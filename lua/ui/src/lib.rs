@@ -60,7 +60,8 @@
 //!   menus, items, buttons, sliders, fields, dialogs, the colour picker and its hue bar, the scene
 //!   image and area, and the status text; and `event refined <job> <samples>` each time a
 //!   progressive frame (the path tracer) shows a finer picture, `event cancelled <job>` when
-//!   a frame stops at the user's Cancel.
+//!   a frame stops at the user's Cancel, `event done <job> <preset>` when a frame's finished
+//!   picture goes on screen (`preview`, `hair-lighting` or `hybrid`: the mode it was made in).
 //! - `GRSH_UI_GL=egl`: create the context through EGL rather than GLX.
 //! - `GRSH_UI_FPS=1`: print the GL API, version and renderer; redraw continuously and print
 //!   `fps <n> frame_ms <cpu ms per frame>` every second.

@@ -32,7 +32,7 @@ fn terrain(n: usize) -> TriangleMesh {
             triangles.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
         }
     }
-    TriangleMesh { positions, triangles }
+    TriangleMesh { positions, triangles, normals: Vec::new() }
 }
 
 /// `strands` wavy strands of `segments` segments growing up from [-1, 1]².

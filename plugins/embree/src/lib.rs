@@ -25,7 +25,10 @@
 //! [`Hit::part`] is the triangle, sphere, curve segment (counted over all strands in order)
 //! or custom part; [`Hit::instance`] indexes [`SceneGeometry::instances`] either way;
 //! [`Hit::normal`] is Embree's geometric normal in world space (for instanced prototypes
-//! carried from object space with the instance's inverse-transpose matrix).
+//! carried from object space with the instance's inverse-transpose matrix);
+//! [`Hit::shading_normal`] is the same for everything but smooth triangle meshes, where it
+//! is the mesh's vertex normals interpolated at the hit's barycentric `u, v` (Embree's
+//! convention: `p = (1 − u − v)·v0 + u·v1 + v·v2`), carried to world space the same way.
 //!
 //! # What it must not import
 //!
@@ -595,6 +598,15 @@ impl EmbreeAccelerator {
         }
         let top = device.new_scene("creating the top-level scene")?;
         let mut normal_from_object = Vec::with_capacity(geometry.instances.len());
+        // Smooth meshes per instance: the hit's u, v interpolate their vertex normals.
+        let smooth: Vec<Option<Arc<TriangleMesh>>> = geometry
+            .instances
+            .iter()
+            .map(|inst| match geometry.prototypes.get(inst.prototype) {
+                Some(Geometry::Triangles(m)) if m.is_smooth() => Some(m.clone()),
+                _ => None,
+            })
+            .collect();
         let mut attached = 0usize;
         for (i, instance) in geometry.instances.iter().enumerate() {
             let Some(child) = prototypes.get(instance.prototype) else {
@@ -647,7 +659,15 @@ impl EmbreeAccelerator {
             Aabb::new(Vec3::new(b.lower_x, b.lower_y, b.lower_z), Vec3::new(b.upper_x, b.upper_y, b.upper_z))
         };
 
-        Ok(EmbreeScene { top, _prototypes: prototypes, normal_from_object, bounds, _user_data: user_data, device })
+        Ok(EmbreeScene {
+            top,
+            _prototypes: prototypes,
+            normal_from_object,
+            smooth,
+            bounds,
+            _user_data: user_data,
+            device,
+        })
     }
 }
 
@@ -967,6 +987,8 @@ pub struct EmbreeScene {
     top: SceneHandle,
     _prototypes: Vec<Option<SceneHandle>>,
     normal_from_object: Vec<Mat3>,
+    /// Per instance, its mesh when that is smooth (read for shading normals).
+    smooth: Vec<Option<Arc<TriangleMesh>>>,
     bounds: Aabb,
     _user_data: UserData,
     device: Arc<Device>,
@@ -1032,19 +1054,35 @@ impl EmbreeScene {
     }
 
     #[inline(always)]
-    fn hit(&self, t: f32, geom_id: u32, inst_id: u32, prim_id: u32, ng: Vec3) -> Option<Hit> {
+    fn hit(&self, t: f32, ids: (u32, u32, u32), ng: Vec3, uv: (f32, f32)) -> Option<Hit> {
+        let (geom_id, inst_id, prim_id) = ids;
         if geom_id == sys::RTC_INVALID_GEOMETRY_ID {
             return None;
         }
-        if inst_id == sys::RTC_INVALID_GEOMETRY_ID {
-            // A flattened prototype: attached under its instance's index, in world space.
-            return Some(Hit { t, instance: geom_id, part: prim_id, normal: ng });
-        }
-        let normal = match self.normal_from_object.get(inst_id as usize) {
-            Some(m) => *m * ng,
-            None => ng,
+        // A flattened prototype is attached under its instance's index, in world space.
+        let (instance, normal) = if inst_id == sys::RTC_INVALID_GEOMETRY_ID {
+            (geom_id, ng)
+        } else {
+            match self.normal_from_object.get(inst_id as usize) {
+                Some(m) => (inst_id, *m * ng),
+                None => (inst_id, ng),
+            }
         };
-        Some(Hit { t, instance: inst_id, part: prim_id, normal })
+        let shading_normal = match self.smooth.get(instance as usize) {
+            Some(Some(mesh)) if (prim_id as usize) < mesh.triangles.len() => {
+                let n = mesh.shading_normal(prim_id as usize, uv.0, uv.1);
+                let n = self.normal_from_object.get(instance as usize).map_or(n, |m| *m * n);
+                // The object-space normal was turned to its face's side; a mirroring
+                // transform keeps that, but say so against the hit's own normal.
+                if n.dot(normal) < 0.0 {
+                    -n
+                } else {
+                    n
+                }
+            }
+            _ => normal,
+        };
+        Some(Hit { t, instance, part: prim_id, normal, shading_normal })
     }
 }
 
@@ -1057,7 +1095,7 @@ impl TraceableScene for EmbreeScene {
         // SAFETY: committed scene; the structs match the library's layout (see sys).
         unsafe { sys::rtcIntersect1(self.top.0, &mut rayhit, &mut args) };
         let h = &rayhit.hit;
-        self.hit(rayhit.ray.tfar, h.geomID, h.instID[0], h.primID, Vec3::new(h.Ng_x, h.Ng_y, h.Ng_z))
+        self.hit(rayhit.ray.tfar, (h.geomID, h.instID[0], h.primID), Vec3::new(h.Ng_x, h.Ng_y, h.Ng_z), (h.u, h.v))
     }
 
     fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
@@ -1103,7 +1141,7 @@ impl TraceableScene for EmbreeScene {
                     None
                 } else {
                     let ng = Vec3::new(h.Ng_x[i], h.Ng_y[i], h.Ng_z[i]);
-                    self.hit(packet.ray.tfar[i], h.geomID[i], h.instID[0][i], h.primID[i], ng)
+                    self.hit(packet.ray.tfar[i], (h.geomID[i], h.instID[0][i], h.primID[i]), ng, (h.u[i], h.v[i]))
                 };
             }
         }

@@ -368,7 +368,7 @@ fn empty_scenes_and_empty_prototypes_miss_everything() {
     assert!(scene.intersect(&r, 0.0, f32::INFINITY).is_none());
     assert!(!scene.occluded(&r, 0.0, f32::INFINITY));
     assert!(scene.bounds().is_empty());
-    let mut hits = vec![Some(Hit { t: 1.0, instance: 9, part: 9, normal: Vec3::ONE }); 20];
+    let mut hits = vec![Some(Hit { t: 1.0, instance: 9, part: 9, normal: Vec3::ONE, shading_normal: Vec3::ONE }); 20];
     scene.intersect_many(&[r; 20], 0.0, f32::INFINITY, &mut hits);
     assert!(hits.iter().all(Option::is_none));
 
@@ -403,7 +403,7 @@ fn empty_scenes_and_empty_prototypes_miss_everything() {
 #[test]
 fn invalid_scenes_are_engine_errors() {
     let accel = EmbreeAccelerator::new();
-    let bad_mesh = TriangleMesh { positions: vec![Vec3::ZERO; 3], triangles: vec![[0, 1, 3]] };
+    let bad_mesh = TriangleMesh { positions: vec![Vec3::ZERO; 3], triangles: vec![[0, 1, 3]], ..Default::default() };
     let cases: Vec<(SceneGeometry, &str)> = vec![
         (
             SceneGeometry {
@@ -630,6 +630,7 @@ fn a_prototype_used_once_hits_as_it_does_when_instanced() {
     let tri = TriangleMesh {
         positions: vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
         triangles: vec![[0, 1, 2]],
+        ..Default::default()
     };
     let prototypes =
         || vec![Geometry::Curves(Arc::new(curves.clone())), unit_sphere(), Geometry::Triangles(Arc::new(tri.clone()))];

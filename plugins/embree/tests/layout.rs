@@ -170,6 +170,7 @@ fn scene() -> EmbreeScene {
     let tri = TriangleMesh {
         positions: vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
         triangles: vec![[0, 1, 2]],
+        ..Default::default()
     };
     let geometry = SceneGeometry {
         prototypes: vec![

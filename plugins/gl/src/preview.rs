@@ -101,7 +101,49 @@ struct MeshData {
 }
 
 impl MeshData {
-    /// A triangle soup with face normals (the ray tracer shades meshes with face normals).
+    /// What the ray tracer shades: a smooth mesh as it is, its vertex normals interpolated
+    /// across each triangle, and any other as a triangle soup with face normals.
+    fn of_mesh(mesh: &TriangleMesh) -> MeshData {
+        if mesh.is_smooth() && mesh.normals.len() == mesh.positions.len() {
+            MeshData::smooth(mesh)
+        } else {
+            MeshData::faceted(mesh)
+        }
+    }
+
+    /// The mesh's own vertices and normals. The fragment shader lights both sides, so a
+    /// normal need not face the viewer; each normal is turned to the side of the first face
+    /// that uses its vertex, which is the side the ray tracer's shading normal takes.
+    fn smooth(mesh: &TriangleMesh) -> MeshData {
+        let mut vertices: Vec<Vertex> = mesh
+            .positions
+            .iter()
+            .zip(&mesh.normals)
+            .map(|(p, n)| Vertex { position: p.to_array(), normal: n.to_array() })
+            .collect();
+        let mut turned = vec![false; vertices.len()];
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let face = mesh.face_normal(t);
+            for &i in tri {
+                let i = i as usize;
+                if !turned[i] {
+                    turned[i] = true;
+                    let n = Vec3::from_array(vertices[i].normal);
+                    // A zero normal (none given) shades with the face's, as tracing does.
+                    vertices[i].normal = if n == Vec3::ZERO {
+                        face.to_array()
+                    } else if n.dot(face) < 0.0 {
+                        (-n).to_array()
+                    } else {
+                        n.to_array()
+                    };
+                }
+            }
+        }
+        MeshData { vertices, indices: mesh.triangles.iter().flatten().copied().collect() }
+    }
+
+    /// A triangle soup with face normals (the ray tracer shades faceted meshes so).
     fn faceted(mesh: &TriangleMesh) -> MeshData {
         let mut out = MeshData::default();
         for tri in &mesh.triangles {
@@ -258,7 +300,7 @@ fn geometry_key(g: &Geometry) -> usize {
 /// Object-space triangles of a geometry, or nothing to draw (curves are uploaded apart).
 fn describe(geometry: &Geometry) -> Option<MeshData> {
     match geometry {
-        Geometry::Triangles(m) => Some(MeshData::faceted(m)),
+        Geometry::Triangles(m) => Some(MeshData::of_mesh(m)),
         Geometry::Spheres(s) => {
             let mut data = MeshData::default();
             for &(c, r) in &s.spheres {
@@ -266,7 +308,7 @@ fn describe(geometry: &Geometry) -> Option<MeshData> {
             }
             Some(data)
         }
-        Geometry::Custom(c) => c.tessellate().map(|m| MeshData::faceted(&m)),
+        Geometry::Custom(c) => c.tessellate().map(|m| MeshData::of_mesh(&m)),
         Geometry::Curves(_) => None,
     }
 }

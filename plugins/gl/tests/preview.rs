@@ -196,6 +196,7 @@ fn a_mesh_with_a_negative_scale_is_still_drawn() {
     let tri = TriangleMesh {
         positions: vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0), Vec3::new(1.0, -1.0, 0.0)],
         triangles: vec![[0, 1, 2]],
+        ..Default::default()
     };
     let g = Geometry::Triangles(Arc::new(tri));
     for m in

@@ -196,8 +196,12 @@ fn hair_params(m: &HairMaterial, colour: Vec3) -> HairParams {
 /// bound once per vertex ([`HairBsdfWo`]), since light sampling and BSDF sampling share it.
 struct Vertex<'a> {
     p: Vec3,
-    /// Outward normal (for fibres, from the axis to the hit point).
+    /// Outward geometric normal (for fibres, from the axis to the hit point): rays leave
+    /// on its sides and surfaces scatter only on the side the ray arrived from.
     n: Vec3,
+    /// The normal the surface BSDF is evaluated about, on the side of `n`: a smooth mesh's
+    /// interpolated vertex normal, else `n`.
+    ns: Vec3,
     /// Unit direction towards where the light goes (the previous vertex).
     wo: Vec3,
     kind: VertexKind<'a>,
@@ -226,14 +230,16 @@ impl Vertex<'_> {
         match &self.kind {
             VertexKind::Hair { bsdf, frame } => bsdf.eval_pdf(Vertex::local(frame, wi)),
             VertexKind::Surface(s) => {
-                let cos_i = self.n.dot(wi);
-                if cos_i <= 0.0 || self.n.dot(wo) <= 0.0 {
+                // The side test is geometric, so no light leaks through a smooth mesh; the
+                // lobes and the cosine are about the shading normal.
+                let cos_i = self.ns.dot(wi);
+                if self.n.dot(wi) <= 0.0 || self.n.dot(wo) <= 0.0 || cos_i <= 0.0 || self.ns.dot(wo) <= 0.0 {
                     return (Vec3::ZERO, 0.0);
                 }
                 let mut f = s.kd * FRAC_1_PI;
                 let mut pdf = s.p_diffuse * cos_i * FRAC_1_PI;
                 if s.p_diffuse < 1.0 {
-                    let r = 2.0 * self.n.dot(wo) * self.n - wo;
+                    let r = 2.0 * self.ns.dot(wo) * self.ns - wo;
                     let c = r.dot(wi).max(0.0);
                     let lobe = c.powf(s.exponent) * (s.exponent + 2.0) / TAU;
                     f += s.ks * lobe;
@@ -260,11 +266,11 @@ impl Vertex<'_> {
                     let r = u1.sqrt();
                     let phi = TAU * u2;
                     let z = (1.0 - u1).max(0.0).sqrt();
-                    let (t, b) = self.n.any_orthonormal_pair();
-                    t * (r * phi.cos()) + b * (r * phi.sin()) + self.n * z
+                    let (t, b) = self.ns.any_orthonormal_pair();
+                    t * (r * phi.cos()) + b * (r * phi.sin()) + self.ns * z
                 } else {
                     // Phong lobe about the mirror direction.
-                    let r = 2.0 * self.n.dot(wo) * self.n - wo;
+                    let r = 2.0 * self.ns.dot(wo) * self.ns - wo;
                     let cos_a = u1.powf(1.0 / (s.exponent + 1.0));
                     let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
                     let phi = TAU * u2;
@@ -347,9 +353,12 @@ impl Scene<'_> {
                 if n == Vec3::ZERO {
                     return None;
                 }
-                // Shade the side the ray arrives from (meshes have no inside).
-                let n = if n.dot(ray.direction) > 0.0 { -n } else { n };
-                Some(Vertex { p, n, wo, kind: VertexKind::Surface(s) })
+                let ns = hit.shading_normal.normalize_or_zero();
+                let ns = if ns == Vec3::ZERO { n } else { ns };
+                // Shade the side the ray arrives from (meshes have no inside); the
+                // accelerator gives both normals on one side, so they turn together.
+                let (n, ns) = if n.dot(ray.direction) > 0.0 { (-n, -ns) } else { (n, ns) };
+                Some(Vertex { p, n, ns, wo, kind: VertexKind::Surface(s) })
             }
             Shading::Hair(h) => {
                 let &(strand, first) = h.segments.get(hit.part as usize)?;
@@ -375,7 +384,7 @@ impl Scene<'_> {
                     bsdf = bsdf.with_sigma_a(s[strand as usize]);
                 }
                 let bsdf = bsdf.with_wo(Vertex::local(&frame, wo));
-                Some(Vertex { p, n, wo, kind: VertexKind::Hair { bsdf, frame } })
+                Some(Vertex { p, n, ns: n, wo, kind: VertexKind::Hair { bsdf, frame } })
             }
         }
     }

@@ -7,9 +7,10 @@
 //!
 //! Shading, exactly as `LUA-API.md` states it:
 //! `ambient·kd + Σ lights colour·att(d)·(kd·max(0, N·L) + ks·max(0, R·V)^p)` where `N` is
-//! the geometric normal turned towards the viewer (meshes shade with face normals on both
-//! sides), `d` the surface-to-light distance, and a light counts only when the shadow ray
-//! reaches it and every shadow provider lets it through.
+//! the hit's shading normal turned towards the viewer (faceted meshes shade with face
+//! normals on both sides, smooth ones with their interpolated vertex normals), `d` the
+//! surface-to-light distance, and a light counts only when the shadow ray — which leaves
+//! along the geometric normal — reaches it and every shadow provider lets it through.
 //!
 //! Parameters: none of its own; the job's [`RenderOptions`] choose samples per pixel (a
 //! regular √n × √n grid in each pixel) and whether to trace shadows.
@@ -124,16 +125,22 @@ impl Shading<'_> {
         let m = &inst.material;
         let p = ray.origin + ray.direction * hit.t;
         let v = (-ray.direction).normalize();
-        let mut n = hit.normal.normalize_or_zero();
-        if n.dot(v) < 0.0 {
-            n = -n;
+        // The geometric normal, towards the viewer, places shadow rays; the shading normal
+        // (a smooth mesh's interpolated one, else the same) lights the point. The accelerator
+        // gives both on one side, so one flip turns both.
+        let (mut ng, mut n) = (hit.normal.normalize_or_zero(), hit.shading_normal.normalize_or_zero());
+        if n == Vec3::ZERO {
+            n = ng;
+        }
+        if ng.dot(v) < 0.0 {
+            (ng, n) = (-ng, -n);
         }
         let mut colour = self.job.ambient * m.kd;
         // Shadow rays start a little off the surface, by an amount relative to the hit
         // point's magnitude: f32 positions have relative precision, so a fixed offset
         // would be too small for thousand-unit scenes and too large for tiny ones.
         let eps = 1e-4 * (1.0 + p.abs().max_element());
-        let origin = p + n * eps;
+        let origin = p + ng * eps;
         for (li, light) in self.job.lights.iter().enumerate() {
             let to_light = light.position.as_vec3() - p;
             let d = to_light.length();
