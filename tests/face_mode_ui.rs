@@ -50,6 +50,9 @@ fn recolouring_and_regrowing_keep_hair_lighting_and_length_is_a_multiplier() {
     command.arg(face.to_str().unwrap()).current_dir(s.path());
     let mut app = App::launch(&x, command, TITLE);
     wait_for("the first hair", 60, || app.status().filter(|t| t.contains("drag to turn")).map(drop));
+    // Its preview on screen first: a preview still rendering when the button is pressed
+    // is shown when it finishes, which is not what this test is about.
+    wait_for("the first preview", 60, || shown_since(&app, 0).iter().any(|p| p == "preview").then_some(()));
 
     let from = log_len(&app);
     app.click(&x, "button", "Hair Lighting");

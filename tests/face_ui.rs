@@ -134,9 +134,14 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     assert!(!fps.is_empty(), "--fps printed no frame rate during the drag; stderr:\n{}", app.log());
     eprintln!("{}", fps.join("\n"));
 
-    // Another style changes the hair.
+    // Another style changes the hair. The status line comes before the picture (its first
+    // upload can take a while on a loaded machine), so wait for the picture itself.
+    let shown = app.lines.lock().unwrap().len();
     app.menu(&x, "Style", "crop");
     wait_for("the crop to grow", 60, || app.status().filter(|t| t.starts_with("crop:")).map(drop));
+    wait_for("the crop's picture", 60, || {
+        app.lines.lock().unwrap()[shown..].iter().any(|l| l.starts_with("event done ")).then_some(())
+    });
     let cropped = settled(&x, &app, &scene);
     keep("2-crop", &scene, &cropped);
     let changed = differing(&turned, &cropped, 24);

@@ -175,6 +175,7 @@ fn smooth_meshes_shade_without_steps_at_face_edges_in_every_renderer() {
     }
     eprintln!("{report}");
     if let Some(dir) = std::env::var_os("GRSH_TEST_SHOTS") {
+        let _ = std::fs::create_dir_all(&dir);
         for f in s.files().iter().filter(|f| f.ends_with(".png")) {
             let _ = std::fs::copy(s.path().join(f), std::path::Path::new(&dir).join(f));
         }

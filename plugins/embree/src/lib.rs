@@ -980,6 +980,13 @@ fn user_geometry(
 
 // ---- the built scene -------------------------------------------------------------------------
 
+/// The valid mask of a 16-ray packet. Embree reads it with one aligned 64-byte load, so it
+/// must be 64-byte aligned like the packet: a plain `[i32; 16]` on the stack is only
+/// 4-byte aligned and crashed `rtcIntersect16` (SIGSEGV) as soon as a change elsewhere
+/// moved it off a 64-byte boundary.
+#[repr(C, align(64))]
+struct Valid16([i32; 16]);
+
 /// A committed Embree scene: shared by all tracing threads, released on drop.
 pub struct EmbreeScene {
     // Field order is drop order: the top-level scene, then the prototypes it instances,
@@ -1113,7 +1120,8 @@ impl TraceableScene for EmbreeScene {
         debug_assert_eq!(rays.len(), hits.len());
         let mut packet = sys::RTCRayHit16::default();
         for (rays, hits) in rays.chunks(16).zip(hits.chunks_mut(16)) {
-            let mut valid = [0i32; 16];
+            let mut valid = Valid16([0; 16]);
+            let valid = &mut valid.0;
             for (i, ray) in rays.iter().enumerate() {
                 let Some((tnear, tfar)) = segment(ray, t_min, t_max) else { continue };
                 valid[i] = -1;
