@@ -130,7 +130,7 @@ fn render(s: &Scratch, tag: &str, mesh: &str) {
 fn max_step(png: &Png) -> u8 {
     let c = png.width as i32 / 2;
     // The sphere's radius in pixels: 1 unit at distance 4 with a 35° field of view.
-    let radius = (png.height as f64 / 2.0) / (17.5f64.to_radians().tan() * (16.0f64 - 1.0).sqrt()) as f64;
+    let radius = (png.height as f64 / 2.0) / (17.5f64.to_radians().tan() * 15f64.sqrt());
     let r = (radius * 0.5) as i32;
     let mut worst = 0u8;
     for y in c - r..c + r {
@@ -141,8 +141,8 @@ fn max_step(png: &Png) -> u8 {
             }
             let p = png.pixel(x as u32, y as u32);
             for q in [png.pixel(x as u32 + 1, y as u32), png.pixel(x as u32, y as u32 + 1)] {
-                for k in 0..3 {
-                    worst = worst.max(p[k].abs_diff(q[k]));
+                for (a, b) in p.iter().zip(q) {
+                    worst = worst.max(a.abs_diff(b));
                 }
             }
         }

@@ -110,7 +110,7 @@ impl TriangleMesh {
         }
         let [a, b, c] = self.triangles[t].map(|i| self.normals[i as usize]);
         let n = a * (1.0 - u - v) + b * u + c * v;
-        if !(n.length_squared() > 0.0) || !n.is_finite() {
+        if n.length_squared() <= 0.0 || !n.is_finite() {
             return face;
         }
         // OBJ files may wind faces inconsistently with their normals; the side of the
