@@ -187,6 +187,7 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     let opened = settled(&x, &app, &scene);
     // Press the hue bar at 2/3 of its width (blue).
     let (hx, hy) = (picker.0 + picker.2 * 2 / 3, picker.1 + picker.3 / 2);
+    let before_hue = app.lines.lock().unwrap().len();
     x.xdotool(&[
         "mousemove",
         "--window",
@@ -200,7 +201,11 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
         "mouseup",
         "1",
     ]);
-    wait_for("a new picture", 20, || (differing(&opened, &scene.crop(&app, &x.screenshot()), 24) > 2000).then_some(()));
+    // The window is in Hair Lighting (the button above), so the recoloured hair is lit
+    // again: wait for that picture, which takes longer than the dialog's own change.
+    wait_for("the recoloured picture", 60, || {
+        app.lines.lock().unwrap()[before_hue..].iter().any(|l| l.starts_with("event done ")).then_some(())
+    });
     let recoloured = settled(&x, &app, &scene);
     keep("4-recoloured", &scene, &recoloured);
     // Compare outside the dialog only: its own swatch changes colour too.
