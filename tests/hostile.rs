@@ -382,6 +382,15 @@ fn memory_budgets_are_errors_not_aborts() {
             &[],
             &["the shadow cube (3 lights, 16384² texels a face)", "lower `resolution`", "--memory-limit"],
         ),
+        // The default hair shadows, asked for the most texels and layers.
+        (
+            "root = gr.node('r') h = gr.hair('h', {density = 50, segments = 4}) root:add_child(h) \
+             local l = gr.light({0, 5, 5}, {1, 1, 1}, {1, 0, 0}) \
+             gr.render(root, 'do.png', 8, 8, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0, 0, 0}, {l, l, l}, \
+             {renderer = 'hybrid', resolution = 8192, layers = 16})",
+            &[],
+            &["the deep opacity maps (3 lights, 8192² texels a face, 16 layers)", "--memory-limit"],
+        ),
         // One hair under 400 parents, written as one file: 400 copies of its points.
         (
             "root = gr.node('r') h = gr.hair('h', {density = 2000, segments = 16}) \

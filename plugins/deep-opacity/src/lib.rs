@@ -258,6 +258,23 @@ impl ShadowProviderFactory for DeepOpacityFactory {
         params: &StageParams,
     ) -> Result<Arc<dyn ShadowProvider>> {
         let options = DeepOpacityFactory::options(params)?;
+        // Per light six faces of a first-depth map and `layers` coverage maps, plus the
+        // same again for each chunk drawn at once (one per thread), all 4-byte texels:
+        // checked against the memory budget before anything is allocated.
+        if !occluders.is_empty() {
+            let per_face = (options.resolution as f64).powi(2) * 4.0 * (1.0 + options.layers as f64);
+            let bytes = lights.len() as f64 * 6.0 * per_face * (1.0 + rayon::current_num_threads() as f64);
+            grsh_engine::budget::check(
+                &format!(
+                    "the deep opacity maps ({} lights, {}² texels a face, {} layers)",
+                    lights.len(),
+                    options.resolution,
+                    options.layers
+                ),
+                bytes,
+                "lower `resolution` or `layers`, or use fewer lights",
+            )?;
+        }
         Ok(Arc::new(DeepOpacityMaps::build(lights, occluders, options)?))
     }
 }
