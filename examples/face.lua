@@ -12,11 +12,8 @@
 -- ray-traces the head and composites the lit hair, **Path Trace** renders the physically
 -- based picture (Chiang hair BSDF), refining on screen; all run off the UI thread, with
 -- progress and a Cancel button in the status line. File → Save image… writes what the
--- window shows; Style picks a hairstyle; Parameters → Colour… recolours the hair (its
--- strands and its fibre material, which Hair Lighting and Path Trace shade with) and
--- Length… regrows it at a multiple of the style's length. Recolouring and regrowing
--- re-render in the mode the window was in (a drag goes back to the preview). With no
--- display (or --headless) the script renders each style instead.
+-- window shows; Style picks a hairstyle; Parameters → Colour… and Length… recolour and
+-- regrow it. With no display (or --headless) the script renders each style instead.
 --
 -- A styles file is a Lua chunk given the style table and the list of names:
 --   local styles, names = ...
@@ -77,19 +74,10 @@ local state = {
   style = face.style_names[1],
   colour = {face.colour[1], face.colour[2], face.colour[3]},
   length_scale = 1.0,
-  mode = 'preview',  -- what the window shows: a key of `modes` below
   hair = nil,     -- the grown hair node
   root = nil,     -- the scene below the camera
   turn = nil,     -- the arcball's node in it
 }
-
--- The hair's colour, as the picker sets it: the strands' own colour (what the preview and
--- the seed's lighting draw) and a fibre material of that colour (what the path tracer and
--- the GPU fibre shader shade with), so every mode shows the colour picked.
-local function colour_hair(hair)
-  hair:set_colour(state.colour)
-  hair:set_material(gr.hair_material{colour = state.colour})
-end
 
 -- `extra` adds frame options (a renderer and its settings) to the mode's.
 local function frame(mode, density, extra)
@@ -103,38 +91,6 @@ end
 
 local function show_preview(density)
   win:show(frame('preview', density or 1))
-end
-
--- The modes a button starts: the status line's words and the frame. The preview is the
--- mode a drag leaves the window in.
-local modes = {
-  hair = {label = 'hair lighting', frame = function() return frame('hair') end},
-  raytrace = {label = 'ray tracing', frame = function() return frame('raytrace') end},
-  path = {label = 'path tracing', frame = function()
-    return frame('raytrace', nil, {renderer = 'path', samples = 64, max_depth = 8})
-  end},
-}
-
--- What the picture shows, for the status line once a render is done, so that a status
--- never describes an older picture than the one on screen.
-local function describe()
-  local c = state.colour
-  return ('%s, colour #%02x%02x%02x, %.2f× length'):format(state.style,
-    math.floor(c[1] * 255 + 0.5), math.floor(c[2] * 255 + 0.5), math.floor(c[3] * 255 + 0.5),
-    state.length_scale)
-end
-
--- Renders the current hair in the mode the user chose last: the full-density preview, or
--- the button's render with its progress in the status line and, once done, the time and
--- what it shows. `note` (what just changed) leads the status line while it renders.
-local function show_mode(note)
-  local m = modes[state.mode]
-  if not m then
-    show_preview(1)
-    return
-  end
-  win:status(note and ('%s — %s…'):format(note, m.label) or ('%s: %s…'):format(m.label, describe()))
-  win:show(m.frame(), function() win:status(('%s — %s'):format(win:status(), describe())) end)
 end
 
 -- Grows the current style at the current length and colour; on failure keeps the old hair
@@ -151,18 +107,13 @@ local function regrow(what)
       state.style = state.shown_style
       return
     end
-    colour_hair(hair)
     state.hair = hair
     state.shown_style = state.style
     state.root, state.turn = face.scene(hair)
     local st = hair:stats()
-    local grown = ('%s: %d strands, %d segments, grown in %.2f s'):format(what, st.strands, st.segments, st.seconds)
-    if modes[state.mode] then
-      show_mode(grown)
-    else
-      win:status(grown .. ' — drag to turn the head')
-      show_preview(1)
-    end
+    win:status(('%s: %d strands, %d segments, grown in %.2f s — drag to turn the head')
+               :format(what, st.strands, st.segments, st.seconds))
+    show_preview(1)
   end)
 end
 
@@ -191,44 +142,41 @@ win:menu('Parameters', {
     win:colour_dialog{title = 'Hair colour', colour = state.colour, on_change = function(r, g, b)
       state.colour = {r, g, b}
       if state.hair then
-        colour_hair(state.hair)
-        show_mode()
+        state.hair:set_colour(state.colour)
+        show_preview(1)
       end
     end}
   end},
   {'Length…', function()
-    -- The slider multiplies each style's own lengths; it is not a length in scene units.
-    win:slider_dialog{title = 'Hair length multiplier',
-                      sliders = {{'× style length', 0.3, 2.0, state.length_scale}},
+    win:slider_dialog{title = 'Hair length', sliders = {{'length', 0.3, 2.0, state.length_scale}},
                       on_change = function(v)
-                        state.length_scale = v['× style length']
+                        state.length_scale = v.length
                         regrow(('%s at %.2f× length'):format(state.style, v.length))
                       end}
   end},
 })
 
-local function button(label, mode)
-  win:button(label, function()
-    state.mode = mode
-    show_mode()
-  end)
-end
-button('Hair Lighting', 'hair')
-button('Ray Trace', 'raytrace')
+win:button('Hair Lighting', function()
+  win:status('hair lighting…')
+  win:show(frame('hair'))
+end)
+win:button('Ray Trace', function()
+  win:status('ray tracing…')
+  win:show(frame('raytrace'))
+end)
+
 -- The physically based picture: the path tracer refines it pass by pass on screen
 -- (1, 2, 4, ... samples per pixel up to 64) until it is done or Cancel stops it.
-button('Path Trace', 'path')
+win:button('Path Trace', function()
+  win:status('path tracing…')
+  win:show(frame('raytrace', nil, {renderer = 'path', samples = 64, max_depth = 8}))
+end)
 
 win:on_drag(function(dx, dy, x, y, w, h)
   ball:drag(x - dx, y - dy, x, y, w, h)
   show_preview(face.INTERACTIVE_DENSITY)
 end)
--- A drag turns the head in the preview and leaves the window there: re-rendering a slow
--- mode after every turn would make turning to look at the hair slow.
-win:on_drag_end(function()
-  state.mode = 'preview'
-  show_preview(1)
-end)
+win:on_drag_end(function() show_preview(1) end)
 
 regrow(state.style)
 -- DISPLAY may name a server that is not there (an ssh session without X forwarding):

@@ -3,7 +3,6 @@
 //! changes the image, Save image writes a PNG equal to the window's scene area, a style
 //! whose function fails leaves its error in the status line and the old hair on screen,
 //! Colour changes the hair's hue, Length regrows it, and Quit exits with status 0.
-//! (tests/face_mode_ui.rs checks that recolouring and regrowing keep Hair Lighting.)
 //!
 //! Set GRSH_TEST_SHOTS=DIR to keep the screenshots it compares.
 
@@ -134,14 +133,9 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     assert!(!fps.is_empty(), "--fps printed no frame rate during the drag; stderr:\n{}", app.log());
     eprintln!("{}", fps.join("\n"));
 
-    // Another style changes the hair. The status line comes before the picture (its first
-    // upload can take a while on a loaded machine), so wait for the picture itself.
-    let shown = app.lines.lock().unwrap().len();
+    // Another style changes the hair.
     app.menu(&x, "Style", "crop");
     wait_for("the crop to grow", 60, || app.status().filter(|t| t.starts_with("crop:")).map(drop));
-    wait_for("the crop's picture", 60, || {
-        app.lines.lock().unwrap()[shown..].iter().any(|l| l.starts_with("event done ")).then_some(())
-    });
     let cropped = settled(&x, &app, &scene);
     keep("2-crop", &scene, &cropped);
     let changed = differing(&turned, &cropped, 24);
@@ -187,7 +181,6 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     let opened = settled(&x, &app, &scene);
     // Press the hue bar at 2/3 of its width (blue).
     let (hx, hy) = (picker.0 + picker.2 * 2 / 3, picker.1 + picker.3 / 2);
-    let before_hue = app.lines.lock().unwrap().len();
     x.xdotool(&[
         "mousemove",
         "--window",
@@ -201,11 +194,7 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
         "mouseup",
         "1",
     ]);
-    // The window is in Hair Lighting (the button above), so the recoloured hair is lit
-    // again: wait for that picture, which takes longer than the dialog's own change.
-    wait_for("the recoloured picture", 60, || {
-        app.lines.lock().unwrap()[before_hue..].iter().any(|l| l.starts_with("event done ")).then_some(())
-    });
+    wait_for("a new picture", 20, || (differing(&opened, &scene.crop(&app, &x.screenshot()), 24) > 2000).then_some(()));
     let recoloured = settled(&x, &app, &scene);
     keep("4-recoloured", &scene, &recoloured);
     // Compare outside the dialog only: its own swatch changes colour too.
@@ -214,18 +203,15 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     let dh = (h1 - h0).abs().min(360.0 - (h1 - h0).abs());
     assert!(n > 2000 && dh > 40.0, "the hair's hue went from {h0:.0}° to {h1:.0}° over {n} pixels");
 
-    // Length: the slider's left end regrows the hair at 0.3 of its length, and (the window
-    // being in Hair Lighting since the button above) lights it again.
+    // Length: the slider's left end regrows the hair at 0.3 of its length.
     app.menu(&x, "Parameters", "Length…");
-    wait_for("the length slider", 20, || app.rect("slider", "× style length"));
+    wait_for("the length slider", 20, || app.rect("slider", "length"));
     std::thread::sleep(Duration::from_millis(400));
-    let slider = app.rect("slider", "× style length").unwrap();
-    let lengths = app.rect("dialog", "Hair length multiplier").unwrap();
+    let slider = app.rect("slider", "length").unwrap();
+    let lengths = app.rect("dialog", "Hair length").unwrap();
     let (sx, sy) = ((slider.0 + 2).to_string(), (slider.1 + slider.3 / 2).to_string());
     x.xdotool(&["mousemove", "--window", &app.id, &sx, &sy, "mousedown", "1", "sleep", "0.15", "mouseup", "1"]);
-    wait_for("the shorter hair", 60, || {
-        app.status().filter(|t| t.starts_with("hair lighting done") && t.contains("0.30× length")).map(drop)
-    });
+    wait_for("the shorter hair", 60, || app.status().filter(|t| t.contains("0.30× length:")).map(drop));
     let shorter = settled(&x, &app, &scene);
     keep("7-shorter", &scene, &shorter);
     let cover = |rgb: &[u8]| blank(&blank(rgb, &scene, dialog), &scene, lengths);

@@ -39,6 +39,31 @@ pub fn wait_for<T>(what: &str, secs: u64, mut f: impl FnMut() -> Option<T>) -> T
     }
 }
 
+/// Does `act` (a click) and waits up to `secs` for `done`; does it again, up to `attempts`
+/// times, when nothing happened. Under load a freshly opened egui window may still be
+/// moving when a click arrives, and the click lands beside the widget: that is the test
+/// missing, not the program failing, so the click is repeated. The program's response is
+/// still required within the attempts.
+pub fn act_until<T>(
+    what: &str,
+    attempts: u32,
+    secs: u64,
+    mut act: impl FnMut(),
+    mut done: impl FnMut() -> Option<T>,
+) -> T {
+    for _ in 0..attempts {
+        act();
+        let end = Instant::now() + Duration::from_secs(secs);
+        while Instant::now() < end {
+            if let Some(v) = done() {
+                return v;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    panic!("{what}: nothing happened after {attempts} tries of {secs} s each");
+}
+
 /// A private X server on a free display number, stopped when dropped.
 pub struct Xvfb {
     pub display: String,

@@ -119,13 +119,7 @@ pub(crate) fn mesh(lua: &Lua, a: MultiValue) -> mlua::Result<NodeRef> {
 /// The A3 form `gr.mesh(meshId, name)`: `meshId.obj` where OBJ files are found, else the
 /// built-in unit cube or sphere. `None` when it is neither and `name` is an OBJ file (an
 /// A4 call whose file lacks the `.obj` extension).
-fn a3_mesh(
-    lua: &Lua,
-    id: &str,
-    name: &str,
-    name_path: &Path,
-    shading: Shading,
-) -> mlua::Result<Option<NodeRef>> {
+fn a3_mesh(lua: &Lua, id: &str, name: &str, name_path: &Path, shading: Shading) -> mlua::Result<Option<NodeRef>> {
     let file = format!("{id}.obj");
     let found = crate::curves::resolve_input(lua, "gr.mesh", "OBJ file", &file).ok();
     let builtin: Option<Arc<dyn Primitive>> = match id {
