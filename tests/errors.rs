@@ -71,7 +71,7 @@ fn wrong_arity_names_the_function() {
     check("gr.cube()", &["gr.cube expects 1 argument"]);
     check("gr.nh_sphere('s', {0, 0, 0})", &["gr.nh_sphere expects 3 arguments"]);
     check("gr.nh_box('b', {0, 0, 0})", &["gr.nh_box expects 3 arguments"]);
-    check("gr.mesh('m')", &["gr.mesh expects 2 arguments"]);
+    check("gr.mesh('m')", &["gr.mesh expects 2 to 3 arguments (name, OBJ file name, options), got 1"]);
     check(
         "gr.material({1, 1, 1}, {0, 0, 0})",
         &["gr.material expects 3 arguments (kd {r, g, b}, ks {r, g, b}, shininess), got 2"],
