@@ -107,14 +107,22 @@ fn add_scene_functions(lua: &Lua, gr: &Table) -> mlua::Result<()> {
         "sphere",
         lua.create_function(|lua, a: MultiValue| {
             let a = Args::exact(lua, "gr.sphere", &["name"], a)?;
-            geometry_node(lua, a.string(0)?, Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0)))
+            geometry_node(
+                lua,
+                a.string(0)?,
+                shared_unit(&UNIT_SPHERE, || Arc::new(SpherePrimitive::new(Vec3::ZERO, 1.0))),
+            )
         })?,
     )?;
     gr.set(
         "cube",
         lua.create_function(|lua, a: MultiValue| {
             let a = Args::exact(lua, "gr.cube", &["name"], a)?;
-            geometry_node(lua, a.string(0)?, Arc::new(MeshPrimitive::cuboid(Vec3::ZERO, 1.0)))
+            geometry_node(
+                lua,
+                a.string(0)?,
+                shared_unit(&UNIT_CUBE, || Arc::new(MeshPrimitive::cuboid(Vec3::ZERO, 1.0))),
+            )
         })?,
     )?;
     gr.set(
@@ -293,6 +301,17 @@ pub(crate) fn note(lua: &Lua, era: Era, what: &str) -> mlua::Result<()> {
 
 fn new_node(lua: &Lua, name: String, kind: NodeKind) -> mlua::Result<NodeRef> {
     Ok(NodeRef(state(lua)?.graph.add(name, kind)))
+}
+
+/// The unit sphere and the unit cube every `gr.sphere` and `gr.cube` node shares. The
+/// flattened scene keys prototypes by primitive, so a scene of 100,000 spheres is one
+/// Embree prototype and 100,000 instances instead of 100,000 prototypes (585 MB, and a
+/// million of them ran Embree out of memory).
+static UNIT_SPHERE: std::sync::OnceLock<Arc<dyn Primitive>> = std::sync::OnceLock::new();
+static UNIT_CUBE: std::sync::OnceLock<Arc<dyn Primitive>> = std::sync::OnceLock::new();
+
+fn shared_unit(cell: &std::sync::OnceLock<Arc<dyn Primitive>>, make: fn() -> Arc<dyn Primitive>) -> Arc<dyn Primitive> {
+    cell.get_or_init(make).clone()
 }
 
 pub(crate) fn geometry_node(lua: &Lua, name: String, primitive: Arc<dyn Primitive>) -> mlua::Result<NodeRef> {
