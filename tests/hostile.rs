@@ -347,6 +347,11 @@ fn image_save_is_not_reported_as_no_output() {
 /// fails aborts the process and fails the test instead of an error; `None` where prlimit
 /// is missing.
 fn run_limited(cwd: &Path, args: &[&str]) -> Option<Output> {
+    run_limited_to(4_000_000_000, cwd, args)
+}
+
+/// [`run_limited`] with `bytes` of address space.
+fn run_limited_to(bytes: u64, cwd: &Path, args: &[&str]) -> Option<Output> {
     let probe = Command::new("prlimit").arg("--version").output();
     if !probe.is_ok_and(|o| o.status.success()) {
         eprintln!("skipped: prlimit is not available");
@@ -354,7 +359,7 @@ fn run_limited(cwd: &Path, args: &[&str]) -> Option<Output> {
     }
     Some(
         Command::new("prlimit")
-            .arg("--as=4000000000")
+            .arg(format!("--as={bytes}"))
             .arg(env!("CARGO_BIN_EXE_grsh"))
             .args(args)
             .current_dir(cwd)
@@ -399,6 +404,16 @@ fn memory_budgets_are_errors_not_aborts() {
             &["--memory-limit", "256M"],
             &["writing the 400 occurrences of `h`", "budget of 256.0 MiB"],
         ),
+        // One hair under 10,000 parents, lit and composited: every occurrence's points.
+        (
+            "root = gr.node('r') h = gr.hair('h', {density = 2000, segments = 16}) \
+             for i = 1, 10000 do local n = gr.node('n' .. i) n:add_child(h) root:add_child(n) end \
+             local l = gr.light({0, 5, 5}, {1, 1, 1}, {1, 0, 0}) \
+             gr.render(root, 'many.png', 8, 8, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0, 0, 0}, {l}, \
+             {renderer = 'hybrid'})",
+            &["--memory-limit", "1G"],
+            &["lighting the hair (10000 occurrences of hair", "the `path` renderer", "budget of 1.0 GiB"],
+        ),
         // A clipping function that returns a thousand planes for every follicle.
         (
             "local many = {} for i = 1, 1000 do many[i] = {{0, -1000, 0}, {0, -1, 0}} end \
@@ -417,6 +432,21 @@ fn memory_budgets_are_errors_not_aborts() {
         assert_eq!(out.status.code(), Some(1), "{code}: {err}");
         assert!(expected.iter().all(|e| err.contains(e)), "{code}: {err}");
     }
+    // The path tracer shares the hair's tables between its 10,000 occurrences, so the same
+    // scene renders in 1.5 GB of address space (each occurrence used to get its own
+    // per-strand absorption table: 3 GB of them).
+    s.write(
+        "many.lua",
+        "root = gr.node('r') h = gr.hair('h', {density = 2000, segments = 16})\n\
+         for i = 1, 10000 do local n = gr.node('n' .. i) n:add_child(h) root:add_child(n) end\n\
+         local l = gr.light({0, 5, 5}, {1, 1, 1}, {1, 0, 0})\n\
+         gr.render(root, 'many.png', 8, 8, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0, 0, 0}, {l}, \
+         {renderer = 'path', samples = 1})\n",
+    );
+    let Some(out) = run_limited_to(1_500_000_000, s.path(), &["many.lua"]) else { return };
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(s.path().join("many.png").is_file());
+
     // A million samples per pixel no longer allocates every ray of a tile at once: the
     // render runs (in bounded memory) until the time limit stops it.
     s.write("r.lua", &render_to("r.png"));

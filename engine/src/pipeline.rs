@@ -487,6 +487,11 @@ fn composited(
     let lit = plan.strand_shader.uses_lights();
     let shadows_on = lit && job.options.shadows;
 
+    // The hair's points are copied per occurrence below (to world space for the shadows,
+    // lit for the compositor), so a hair drawn under many parents is checked against the
+    // memory budget before any of those copies is made.
+    check_hair_copies(parts, shadows_on && plan.shadows.is_some(), job.options.hair_density)?;
+
     // 1. The hair's shadows, for surfaces and for the hair itself.
     let mut providers: Vec<Arc<dyn ShadowProvider>> = Vec::new();
     if let (true, Some((factory, params))) = (shadows_on, &plan.shadows) {
@@ -539,6 +544,22 @@ fn composited(
     let mut stats = traced.stats;
     stats.build_seconds += build_seconds;
     Ok(Rendered { image: out.image, stats, stages })
+}
+
+/// Refuses a frame whose per-occurrence copies of the hair would not fit the memory
+/// budget: a shadow provider keeps every occurrence's points in world space (16 bytes a
+/// point), and the lit strands hold a position and a colour a kept point (28 bytes), which
+/// the compositor copies once more into its vertex buffers.
+fn check_hair_copies(parts: &HairParts, shadows: bool, density: f32) -> Result<()> {
+    let points: f64 = parts.hair.iter().map(|(c, _)| c.points.len() as f64).sum();
+    let kept = points * f64::from(density.clamp(1e-6, 1.0));
+    let bytes = if shadows { points * 16.0 } else { 0.0 } + kept * 28.0 * 2.0;
+    crate::budget::check(
+        &format!("lighting the hair ({} occurrences of hair, {:.3e} points in all)", parts.hair.len(), points),
+        bytes,
+        "draw the hair under fewer parents, lower its `density` or `segments`, or render with \
+         the `path` renderer, which shares one copy of the strands between instances",
+    )
 }
 
 /// World-space strands with a shaded colour at every point; every ⌈1/density⌉-th strand.

@@ -151,7 +151,9 @@ fn splitmix(mut z: u64) -> u64 {
 /// A fibre's absorption: one for the whole instance, or each strand's own colour.
 enum Absorption {
     Fixed,
-    PerStrand(Vec<Vec3>),
+    /// Shared by every instance of one prototype with the same material, so a hair
+    /// drawn under thousands of parents holds one table, not thousands.
+    PerStrand(Arc<Vec<Vec3>>),
 }
 
 /// What shading a curve instance needs.
@@ -628,8 +630,10 @@ impl Renderer for PathTracer {
 
 /// Shading data for every instance of the scene.
 fn shading(job: &RenderJob<'_>, geometry: &SceneGeometry) -> Vec<Shading> {
-    // Segment tables are shared between instances of one prototype.
+    // Segment tables are shared between instances of one prototype, and so are the
+    // per-strand absorption tables of instances that share a material.
     let mut segments: Vec<Option<SegmentTable>> = vec![None; geometry.prototypes.len()];
+    let mut absorptions: Vec<Vec<(HairMaterial, Arc<Vec<Vec3>>)>> = vec![Vec::new(); geometry.prototypes.len()];
     job.scene
         .instances
         .iter()
@@ -644,21 +648,25 @@ fn shading(job: &RenderJob<'_>, geometry: &SceneGeometry) -> Vec<Shading> {
                         .unwrap_or(HairMaterial { pigment: Pigment::StrandColour, ..HairMaterial::default() });
                     let model = HairModel::new(&hair_params(&hm, Vec3::splat(0.5)));
                     let absorption = match hm.pigment {
-                        Pigment::StrandColour => Absorption::PerStrand(
-                            c.strand_colours
-                                .iter()
-                                .map(|rgba| hair_params(&hm, Vec3::new(rgba[0], rgba[1], rgba[2])).sigma_a)
-                                .collect(),
-                        ),
-                        _ => Absorption::Fixed,
-                    };
-                    let absorption = match absorption {
-                        Absorption::PerStrand(v) if v.len() < c.strand_count() => {
-                            let mut v = v;
-                            v.resize(c.strand_count(), model.sigma_a());
-                            Absorption::PerStrand(v)
+                        Pigment::StrandColour => {
+                            let cached = &mut absorptions[inst.prototype];
+                            let table = match cached.iter().find(|(m, _)| *m == hm) {
+                                Some((_, table)) => table.clone(),
+                                None => {
+                                    let mut v: Vec<Vec3> = c
+                                        .strand_colours
+                                        .iter()
+                                        .map(|rgba| hair_params(&hm, Vec3::new(rgba[0], rgba[1], rgba[2])).sigma_a)
+                                        .collect();
+                                    v.resize(v.len().max(c.strand_count()), model.sigma_a());
+                                    let table = Arc::new(v);
+                                    cached.push((hm, table.clone()));
+                                    table
+                                }
+                            };
+                            Absorption::PerStrand(table)
                         }
-                        a => a,
+                        _ => Absorption::Fixed,
                     };
                     Shading::Hair(Box::new(HairShading {
                         curves: c.clone(),
