@@ -25,7 +25,8 @@
 //!   [`RandomState`] hash of the time, the process id and a counter). It is created with
 //!   exclusive creation (`O_CREAT | O_EXCL`), so nothing planted at any name, file or
 //!   symbolic link, is ever opened or followed. The file is flushed and `fsync`ed before
-//!   it is renamed over the target; readers see the old file or the new one, never half.
+//!   it is renamed over the target; readers see the old file or the new one, never half,
+//!   even after a crash (the folder itself is not synced: see [`write_atomically`]).
 //! - **Permissions are kept.** A replaced file's permission bits (without set-user-id,
 //!   set-group-id and sticky) go to the new file, and so do its owner and group where the
 //!   OS allows it (as root); a new file gets the usual `0o666` less the umask.
@@ -189,13 +190,11 @@ pub fn write_atomically(
         })
         .and_then(|()| commit(&tmp, &target));
     match result {
-        Ok(()) => {
-            // The rename is durable once the folder is; not every file system can say.
-            if let Ok(d) = File::open(&dir) {
-                let _ = d.sync_all();
-            }
-            Ok(())
-        }
+        // The folder is not synced after the rename: the file's own `fsync` already makes
+        // the new bytes durable, so a crash leaves the old file or the new one, whole; the
+        // folder's sync would only make the new name survive a power cut sooner, and it
+        // cost a whole journal commit (7 ms here, a fifth of rendering nonhier.lua).
+        Ok(()) => Ok(()),
         Err(message) => {
             discard(&tmp);
             Err(err(message))

@@ -69,12 +69,6 @@ pub fn meridian_south(radii: DVec3, theta: f64, phi: f64) -> DVec3 {
     DVec3::new(radii.x * ct * sp, -radii.y * st, radii.z * ct * cp).normalize()
 }
 
-/// The unit tangent along the ring (increasing phi), defined at the poles too.
-pub fn ring_tangent(radii: DVec3, phi: f64) -> DVec3 {
-    let (sp, cp) = phi.sin_cos();
-    DVec3::new(radii.x * cp, 0.0, -radii.z * sp).normalize()
-}
-
 /// The surface area of the ellipsoid (Knud Thomsen's formula, within 1.1%).
 pub fn ellipsoid_area(radii: DVec3) -> f64 {
     const P: f64 = 1.6075;
@@ -202,14 +196,21 @@ impl Layout {
     /// Every follicle, with position jitter applied.
     pub fn follicles(&self, spec: &HairSpec) -> Vec<Follicle> {
         let jitter = spec.jitter_position * spec.spacing();
+        // The sines and cosines of (theta, phi) are taken once and shared by the offset and,
+        // with jitter, the tangent frame: the same values `surface_offset`,
+        // `meridian_south` and `ring_tangent` compute, at half the trigonometry (which
+        // was a tenth of a constant-force groom's growth).
         let place = |index: u64, theta: f64, phi: f64| {
-            let offset = surface_offset(spec.radii, theta, phi);
-            let normal = surface_normal(spec.radii, offset);
-            let follicle = Follicle { theta, phi, offset, index: index as u32, normal };
+            let (st, ct) = theta.sin_cos();
+            let (sp, cp) = phi.sin_cos();
+            let r = spec.radii;
+            let offset = DVec3::new(r.x * st * sp, r.y * ct, r.z * st * cp);
             if jitter > 0.0 {
-                jitter_follicle(spec, follicle, jitter)
+                let south = DVec3::new(r.x * ct * sp, -r.y * st, r.z * ct * cp).normalize();
+                let along = DVec3::new(r.x * cp, 0.0, -r.z * sp).normalize();
+                jitter_follicle(spec, index as u32, offset, south, along, jitter)
             } else {
-                follicle
+                Follicle { theta, phi, offset, index: index as u32, normal: surface_normal(r, offset) }
             }
         };
         match &self.kind {
@@ -247,21 +248,19 @@ fn over_budget(spec: &HairSpec, count: String, area: f64) -> grsh_engine::Engine
 
 /// Moves a follicle by up to `jitter` along the surface, in a uniformly random direction
 /// and distance within that disc, and re-projects it onto the ellipsoid.
-fn jitter_follicle(spec: &HairSpec, f: Follicle, jitter: f64) -> Follicle {
-    let mut rng = SplitMix64::for_follicle(spec.seed, f.index as u64);
+fn jitter_follicle(spec: &HairSpec, index: u32, offset: DVec3, south: DVec3, along: DVec3, jitter: f64) -> Follicle {
+    let mut rng = SplitMix64::for_follicle(spec.seed, u64::from(index));
     let r = jitter * rng.unit().sqrt();
     let (s, c) = (TAU * rng.unit()).sin_cos();
     // An orthonormal basis of the tangent plane (the two tangents are not perpendicular
     // on a non-uniform ellipsoid), so the move is at most `jitter` long.
-    let south = meridian_south(spec.radii, f.theta, f.phi);
-    let along = ring_tangent(spec.radii, f.phi);
     let along = (along - south * along.dot(south)).normalize();
-    let moved = f.offset + south * (r * c) + along * (r * s);
+    let moved = offset + south * (r * c) + along * (r * s);
     let q = (moved / spec.radii).normalize();
     let (theta, phi) = angles_of(q);
     // `q·radii` is `surface_offset(radii, theta, phi)` to rounding, without the trigonometry.
     let offset = q * spec.radii;
-    Follicle { theta, phi, offset, index: f.index, normal: surface_normal(spec.radii, offset) }
+    Follicle { theta, phi, offset, index, normal: surface_normal(spec.radii, offset) }
 }
 
 /// The grid points of an icosahedron inscribed in the unit sphere, each face subdivided

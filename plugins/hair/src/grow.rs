@@ -5,7 +5,7 @@ use std::f64::consts::TAU;
 use std::sync::Arc;
 use std::time::Instant;
 
-use grsh_engine::glam::DVec3;
+use grsh_engine::glam::{DVec3, Vec3};
 use grsh_engine::{Collider, CurveSet, EngineError, FieldError, Result, Returns, ScriptFn, StrandRoots};
 use rayon::prelude::*;
 
@@ -97,13 +97,54 @@ impl Strands {
     }
 
     /// The backend-neutral curves: `f32` points, one radius, one colour for every strand.
-    pub fn to_curves(&self, radius: f32, rgba: [f32; 4]) -> CurveSet {
-        CurveSet {
-            points: self.points.par_iter().with_min_len(4096).map(|p| (p.as_vec3(), radius)).collect(),
+    ///
+    /// Strands are drawn and written in single precision: a point beyond what it holds
+    /// (from a huge `length` or `force`) would become infinite there, and then NaN, so the
+    /// conversion fails with an error naming the strand's follicle instead. The test rides
+    /// on the conversion, which reads every point anyway; a separate pass over the points
+    /// cost a constant-force groom a tenth of its growth time.
+    pub fn to_curves(&self, radius: f32, rgba: [f32; 4]) -> Result<CurveSet> {
+        let bad = std::sync::atomic::AtomicBool::new(false);
+        let points: Vec<(Vec3, f32)> = self
+            .points
+            .par_iter()
+            .with_min_len(4096)
+            .map(|p| {
+                let q = p.as_vec3();
+                if !q.is_finite() {
+                    bad.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+                (q, radius)
+            })
+            .collect();
+        if bad.into_inner() {
+            return Err(self.unrepresentable());
+        }
+        Ok(CurveSet {
+            points,
             strand_starts: self.starts.clone(),
             strand_colours: vec![rgba; self.starts.len()],
             point_colours: Vec::new(),
-        }
+        })
+    }
+
+    /// The error for the first point that single precision cannot hold.
+    fn unrepresentable(&self) -> EngineError {
+        const LIMIT: f64 = f32::MAX as f64;
+        let Some(i) = self.points.iter().position(|p| !p.as_vec3().is_finite()) else {
+            return param_error("a strand grew a point that is not finite in single precision".into());
+        };
+        let strand = self.starts.partition_point(|&start| start as usize <= i).saturating_sub(1);
+        let Some(follicle) = self.follicles.get(strand) else {
+            return param_error(format!("strand {strand} grew a point that is not finite in single precision"));
+        };
+        param_error(format!(
+            "the strand of {} grew to {{{:.4e}, {:.4e}, {:.4e}}}, which single precision (at most {LIMIT:.3e}) cannot hold; check its `length` and `force`",
+            follicle_words(follicle),
+            self.points[i].x,
+            self.points[i].y,
+            self.points[i].z
+        ))
     }
 }
 
@@ -445,8 +486,9 @@ fn step(st: &mut StrandState, prev: DVec3, i: u32, f: DVec3, env: &Env<'_>, plan
 }
 
 /// The rest of a step once the segment's end `p = prev + d·dir` is chosen: collision,
-/// then clipping (see [`step`]).
-#[inline]
+/// then clipping (see [`step`]). Always inlined: it runs for every point of every strand,
+/// and as a call of its own it cost a constant-force groom a tenth of its growth time.
+#[inline(always)]
 fn settle(st: &mut StrandState, prev: DVec3, p: DVec3, dir: DVec3, env: &Env<'_>, planes: &[Plane]) -> Option<DVec3> {
     let mut p = p;
     let mut moved = false;
@@ -519,7 +561,6 @@ pub fn grow(spec: &HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -
     } else {
         grow_kept(spec, fields, colliders, follicles, &clip, &mut clock)?
     };
-    check_representable(&strands)?;
     let stats = &mut strands.stats;
     stats.follicles = follicle_count;
     stats.removed += removed;
@@ -544,34 +585,6 @@ pub(crate) fn check_budget(strands: u64, segments: u32) -> Result<()> {
     )
 }
 
-/// Strands are drawn and written in single precision: a point beyond what it holds (from
-/// a huge `length` or `force`) would become infinite there, and then NaN, so growth
-/// stops with an error naming the strand's follicle instead.
-fn check_representable(strands: &Strands) -> Result<()> {
-    const LIMIT: f64 = f32::MAX as f64;
-    let bad_point = |p: &DVec3| !(p.is_finite() && p.abs().max_element() <= LIMIT);
-    // Chunks, not points, are rayon's items: per item, `position_first` costs more than
-    // the test itself (a point at a time it took a third of a constant-force groom's
-    // growth time).
-    const CHUNK: usize = 8192;
-    let bad = strands.points.par_chunks(CHUNK).position_first(|c| c.iter().any(bad_point)).and_then(|k| {
-        let start = k * CHUNK;
-        strands.points[start..].iter().position(bad_point).map(|i| start + i)
-    });
-    let Some(i) = bad else { return Ok(()) };
-    let strand = strands.starts.partition_point(|&start| start as usize <= i).saturating_sub(1);
-    let Some(follicle) = strands.follicles.get(strand) else {
-        return Err(param_error(format!("strand {strand} grew a point that is not finite in single precision")));
-    };
-    Err(param_error(format!(
-        "the strand of {} grew to {{{:.4e}, {:.4e}, {:.4e}}}, which single precision (at most {LIMIT:.3e}) cannot hold; check its `length` and `force`",
-        follicle_words(follicle),
-        strands.points[i].x,
-        strands.points[i].y,
-        strands.points[i].z
-    )))
-}
-
 /// Grows a strand from each of `follicles` (their roots already kept by `clip`).
 fn grow_kept(
     spec: &HairSpec,
@@ -587,19 +600,18 @@ fn grow_kept(
     let (length_const, rigidity_const) = (constant(&fields.length), constant(&fields.rigidity));
 
     let n = follicles.len();
-    let inits: Vec<(StrandState, f64, f64)> = (0..n)
+    // Unzipped straight into the three arrays: a table of tuples split afterwards was
+    // 3.6 MB more memory to fault in, per 50,000 strands.
+    let (mut states, (lengths, rigidities)): (Vec<StrandState>, (Vec<f64>, Vec<f64>)) = (0..n)
         .into_par_iter()
         .with_min_len(1024)
         .map(|s| {
             let l = lengths.as_ref().map_or(length_const, |v| v[s]);
             let r = rigidities.as_ref().map_or(rigidity_const, |v| v[s]);
-            init_strand(spec, &follicles[s], l, r)
+            let (st, l, r) = init_strand(spec, &follicles[s], l, r);
+            (st, (l, r))
         })
-        .collect();
-    let mut states: Vec<StrandState> = inits.iter().map(|i| i.0).collect();
-    let lengths: Vec<f64> = inits.iter().map(|i| i.1).collect();
-    let rigidities: Vec<f64> = inits.iter().map(|i| i.2).collect();
-    drop(inits);
+        .unzip();
 
     let k = spec.segments;
     let k1 = k as usize + 1;

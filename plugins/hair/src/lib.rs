@@ -245,7 +245,11 @@ pub struct HairPrimitive {
     spec: HairSpec,
     curves: Arc<CurveSet>,
     stats: GrowStats,
-    roots: Arc<StrandRoots>,
+    /// The strands' follicles, and the roots modifiers read, made from them the first
+    /// time a modifier asks: hair grown without modifiers (the common case, and every
+    /// interactive regrowth) never pays for the table.
+    follicles: Arc<Vec<Follicle>>,
+    roots: std::sync::OnceLock<Arc<StrandRoots>>,
     colliders: Vec<Arc<dyn Collider>>,
     /// Modifiers applied so far (each one's seed mixes in its place).
     applied: u64,
@@ -267,27 +271,28 @@ impl HairPrimitive {
     /// Grows `spec` under `fields` (see [`grow`]) and keeps the result as curves.
     pub fn grow(spec: HairSpec, fields: &Fields, colliders: &[Arc<dyn Collider>]) -> Result<HairPrimitive> {
         let strands = grow(&spec, fields, colliders)?;
-        let mut hair = HairPrimitive::from_strands(spec, &strands);
+        let mut hair = HairPrimitive::from_strands(spec, strands)?;
         hair.colliders = colliders.to_vec();
         Ok(hair)
     }
 
     /// The primitive for strands grown from `spec`. With `blend` off the strands' alpha is
     /// 1 (opaque lines, the seed's `NO_PIXEL_BLEND`), so the blending pass needs no flag.
-    pub fn from_strands(spec: HairSpec, strands: &Strands) -> HairPrimitive {
+    /// Fails, naming the follicle, when a point does not fit single precision.
+    pub fn from_strands(spec: HairSpec, strands: Strands) -> Result<HairPrimitive> {
         let c = spec.colour.as_vec3();
         let alpha = if spec.blend { spec.alpha as f32 } else { 1.0 };
-        let curves = Arc::new(strands.to_curves(spec.radius as f32, [c.x, c.y, c.z, alpha]));
-        let roots = Arc::new(strands.roots());
-        HairPrimitive {
+        let curves = Arc::new(strands.to_curves(spec.radius as f32, [c.x, c.y, c.z, alpha])?);
+        Ok(HairPrimitive {
             spec,
             curves,
             stats: strands.stats,
-            roots,
+            follicles: Arc::new(strands.follicles),
+            roots: std::sync::OnceLock::new(),
             colliders: Vec::new(),
             applied: 0,
             modifier_seconds: 0.0,
-        }
+        })
     }
 
     pub fn spec(&self) -> &HairSpec {
@@ -302,9 +307,19 @@ impl HairPrimitive {
         &self.stats
     }
 
-    /// Each strand's root, scalp normal and follicle arguments.
+    /// Each strand's root, scalp normal and follicle arguments. Every growth path puts a
+    /// strand's root at the spec's centre plus its follicle's offset, so the roots are
+    /// exactly those of the grown strands.
     pub fn roots(&self) -> &Arc<StrandRoots> {
-        &self.roots
+        self.roots.get_or_init(|| {
+            let centre = self.spec.centre;
+            Arc::new(StrandRoots {
+                positions: self.follicles.iter().map(|f| centre + f.offset).collect(),
+                normals: self.follicles.iter().map(|f| f.normal).collect(),
+                args: self.follicles.iter().flat_map(|f| f.args()).collect(),
+                arity: 5,
+            })
+        })
     }
 
     /// This hair with `modifiers` applied in order (see [`apply_modifiers`]).
@@ -312,7 +327,7 @@ impl HairPrimitive {
         let start = std::time::Instant::now();
         let mut curves = (*self.curves).clone();
         let colliders: &[Arc<dyn Collider>] = if self.spec.collision { &self.colliders } else { &[] };
-        apply_modifiers(&mut curves, &self.roots, modifiers, self.spec.seed, self.applied, colliders)?;
+        apply_modifiers(&mut curves, self.roots(), modifiers, self.spec.seed, self.applied, colliders)?;
         let mut hair = self.clone();
         hair.curves = Arc::new(curves);
         hair.applied += modifiers.len() as u64;

@@ -373,6 +373,6 @@ fn clipping_every_root_leaves_an_empty_but_valid_hair() {
     let strands = grow(&spec, &fields, &colliders(&spec)).unwrap();
     assert!(strands.is_empty() && strands.points.is_empty());
     assert_eq!(strands.stats.removed, strands.stats.follicles);
-    let curves = strands.to_curves(0.01, [1.0; 4]);
+    let curves = strands.to_curves(0.01, [1.0; 4]).unwrap();
     assert_eq!((curves.strand_count(), curves.segment_count()), (0, 0));
 }
