@@ -301,6 +301,9 @@ pub struct Framebuffer<'c> {
     depth: u32,
     width: u32,
     height: u32,
+    /// What [`Framebuffer::read_image`] reads into, kept from one frame to the next: fresh
+    /// buffers of a frame's size cost a page fault per 4 KiB on every frame.
+    readback: std::cell::RefCell<(Vec<[u8; 4]>, Vec<f32>)>,
 }
 
 impl std::fmt::Debug for Framebuffer<'_> {
@@ -316,7 +319,7 @@ impl<'c> Framebuffer<'c> {
         ctx.check_size(width, height)?;
         ctx.make_current()?;
         ctx.check_error("earlier GL work")?;
-        let mut fb = Framebuffer { ctx, fbo: 0, colour: 0, depth: 0, width, height };
+        let mut fb = Framebuffer { ctx, fbo: 0, colour: 0, depth: 0, width, height, readback: Default::default() };
         // SAFETY: the context is current; every name written here is owned by `fb`, whose
         // Drop deletes them (deleting name 0 is ignored).
         unsafe {
@@ -381,9 +384,16 @@ impl<'c> Framebuffer<'c> {
 
     /// The colour attachment as RGBA8, row 0 the top (GL's rows are flipped).
     pub fn read_rgba8(&self) -> Result<Vec<[u8; 4]>> {
+        let mut raw = Vec::new();
+        self.read_raw_rgba8(&mut raw)?;
+        Ok(flip_rows(raw, self.width as usize))
+    }
+
+    /// The colour attachment as RGBA8 in GL's row order (row 0 the bottom), into `raw`.
+    fn read_raw_rgba8(&self, raw: &mut Vec<[u8; 4]>) -> Result<()> {
         self.bind()?;
         let (w, h) = (self.width as usize, self.height as usize);
-        let mut raw = vec![[0u8; 4]; w * h];
+        raw.resize(w * h, [0; 4]);
         // SAFETY: the context is current; `raw` holds w·h RGBA8 pixels, tightly packed
         // (PACK_ALIGNMENT 4 suits 4-byte pixels).
         unsafe {
@@ -391,23 +401,28 @@ impl<'c> Framebuffer<'c> {
             gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
             gl::ReadPixels(0, 0, w as i32, h as i32, gl::RGBA, gl::UNSIGNED_BYTE, raw.as_mut_ptr().cast());
         }
-        self.ctx.check_error("reading colour back")?;
-        Ok(flip_rows(raw, w))
+        self.ctx.check_error("reading colour back")
     }
 
     /// The depth attachment in window coordinates (`0` = infinitely far, `1` = the near
     /// plane), row 0 the top.
     pub fn read_window_depth(&self) -> Result<Vec<f32>> {
+        let mut raw = Vec::new();
+        self.read_raw_window_depth(&mut raw)?;
+        Ok(flip_rows(raw, self.width as usize))
+    }
+
+    /// The depth attachment in window coordinates and GL's row order, into `raw`.
+    fn read_raw_window_depth(&self, raw: &mut Vec<f32>) -> Result<()> {
         self.bind()?;
         let (w, h) = (self.width as usize, self.height as usize);
-        let mut raw = vec![0f32; w * h];
+        raw.resize(w * h, 0.0);
         // SAFETY: the context is current; `raw` holds w·h floats.
         unsafe {
             gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
             gl::ReadPixels(0, 0, w as i32, h as i32, gl::DEPTH_COMPONENT, gl::FLOAT, raw.as_mut_ptr().cast());
         }
-        self.ctx.check_error("reading depth back")?;
-        Ok(flip_rows(raw, w))
+        self.ctx.check_error("reading depth back")
     }
 
     /// Colour and depth as an engine [`Image`]: colour `byte / 255` (linear, as stored),
@@ -415,15 +430,27 @@ impl<'c> Framebuffer<'c> {
     /// direction) for `camera` and the `near` plane used to draw, `INFINITY` where the
     /// depth is still the cleared value.
     pub fn read_image(&self, camera: &Camera, near: f32) -> Result<Image> {
-        let rgba = self.read_rgba8()?;
-        let window = self.read_window_depth()?;
+        use rayon::prelude::*;
+        let mut readback = self.readback.borrow_mut();
+        let (rgba, window) = &mut *readback;
+        self.read_raw_rgba8(rgba)?;
+        self.read_raw_window_depth(window)?;
         let mut image = Image::try_new(self.width, self.height)?;
         let projection = Projection::new(camera, self.width, self.height, near);
-        projection.engine_depths(&window, &mut image.depth);
-        use rayon::prelude::*;
-        image.colour.par_iter_mut().zip(rgba.par_iter()).for_each(|(c, p)| {
-            *c = grsh_engine::glam::Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32) / 255.0;
-        });
+        // Rows are flipped as they are converted (GL's row 0 is the bottom), one pass over
+        // each buffer and no flipped copies.
+        let w = self.width as usize;
+        let rows = image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w));
+        rows.zip(rgba.par_chunks(w).rev().zip(window.par_chunks(w).rev())).enumerate().for_each(
+            |(y, ((colour, depth), (rgba, window)))| {
+                for (c, p) in colour.iter_mut().zip(rgba) {
+                    *c = grsh_engine::glam::Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32) / 255.0;
+                }
+                for (x, (d, &win)) in depth.iter_mut().zip(window).enumerate() {
+                    *d = projection.engine_depth(win, x as u32, y as u32);
+                }
+            },
+        );
         Ok(image)
     }
 }

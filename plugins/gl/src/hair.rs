@@ -267,21 +267,6 @@ impl<'c> LineDrawer<'c> {
         self.end();
         self.ctx.check_error("drawing hair segments")
     }
-
-    /// Draws the uploaded indices as line strips, a new strip after each `u32::MAX`.
-    pub fn draw_indexed_strips(&self, clip_from_world: &Mat4, blend: Blend, count: usize) -> Result<()> {
-        self.ctx.make_current()?;
-        self.begin(clip_from_world, blend);
-        // SAFETY: the index buffer holds `count` u32 indices into the uploaded vertices or
-        // the fixed restart index.
-        unsafe {
-            gl::Enable(gl::PRIMITIVE_RESTART_FIXED_INDEX);
-            gl::DrawElements(gl::LINE_STRIP, count as i32, gl::UNSIGNED_INT, std::ptr::null());
-            gl::Disable(gl::PRIMITIVE_RESTART_FIXED_INDEX);
-        }
-        self.end();
-        self.ctx.check_error("drawing hair strips")
-    }
 }
 
 /// Loads a background image (colour and depth) into the bound framebuffer.

@@ -189,8 +189,8 @@ enum GpuPrototype {
         buffers: Buffers<'static>,
         count: usize,
     },
-    /// A line drawer holding the curve's points and colours, and the strip indices of the
-    /// density it was last drawn at.
+    /// A line drawer holding the curve's points and colours, and the segment indices of
+    /// the density it was last drawn at.
     Curves {
         lines: LineDrawer<'static>,
         stride: usize,
@@ -265,24 +265,29 @@ fn upload_curves(ctx: &'static GlContext, curves: &CurveSet) -> Result<GpuProtot
     Ok(GpuPrototype::Curves { lines, stride: 0, count: 0 })
 }
 
-/// Line-strip indices of every `stride`-th strand, each strip ended by the restart index.
-/// Below full density (interaction frames) a strip also skips every other joint: on
-/// llvmpipe a frame's cost is mostly per segment, and a turning head needs the shape of
-/// the hair, not its detail. Opaque lines need no order.
-fn strand_strips(curves: &CurveSet, stride: usize) -> Vec<u32> {
+/// Segment index pairs (for `GL_LINES`) of every `stride`-th strand. Below full density
+/// (interaction frames) a strand also skips every other joint: on llvmpipe a frame's cost
+/// is mostly per segment, and a turning head needs the shape of the hair, not its detail.
+/// Opaque lines need no order. Pairs rather than line strips ended by a restart index:
+/// Mesa's draw module (llvmpipe) splits a restarted draw into one small draw per strip,
+/// and at thousands of strands those draws cost more than the lines themselves; the
+/// pixels are the same, since a strip's segments are rasterised as separate lines.
+fn strand_segments(curves: &CurveSet, stride: usize) -> Vec<u32> {
     let joint_step = if stride > 1 { 2 } else { 1 };
     let mut out = Vec::new();
+    let mut joints = Vec::new();
     for s in (0..curves.strand_count()).step_by(stride.max(1)) {
         let start = curves.strand_starts[s] as usize;
         let n = curves.strand(s).len();
         if n < 2 {
             continue;
         }
-        out.extend((start..start + n).step_by(joint_step).map(|k| k as u32));
+        joints.clear();
+        joints.extend((start..start + n).step_by(joint_step).map(|k| k as u32));
         if (n - 1) % joint_step != 0 {
-            out.push((start + n - 1) as u32);
+            joints.push((start + n - 1) as u32);
         }
-        out.push(u32::MAX);
+        out.extend(joints.windows(2).flatten());
     }
     out
 }
@@ -459,7 +464,7 @@ impl PreviewState {
             if let (GpuPrototype::Curves { lines, stride: s, count }, Geometry::Curves(c)) = (&mut entry.gpu, &geometry)
             {
                 if *s != stride {
-                    let indices = strand_strips(c, stride);
+                    let indices = strand_segments(c, stride);
                     lines.upload_indices(&indices)?;
                     (*s, *count) = (stride, indices.len());
                 }
@@ -539,7 +544,7 @@ impl PreviewState {
             if let GpuPrototype::Curves { lines, count, .. } = &self.cache[&key].gpu {
                 let m = (clip_from_world * inst.world_from_object).as_mat4();
                 fb.bind()?;
-                lines.draw_indexed_strips(&m, Blend::Opaque, *count)?;
+                lines.draw_segments(&m, Blend::Opaque, *count)?;
                 rctx.progress.advance(1);
             }
         }
