@@ -2,15 +2,23 @@
 //! in, the face's clip coordinates and matrix, and clipping a segment to its frustum.
 //!
 //! Shadow providers that render maps around a point light (the shadow cube, deep
-//! opacity maps) share these conventions, so they live here rather than in either
-//! plugin (plugins never depend on each other).
+//! opacity maps) share these conventions, and the world-space strands they draw
+//! ([`WorldStrands`]), so they live here rather than in either plugin (plugins never
+//! depend on each other).
 //!
 //! Coordinates: a point `d` relative to the light has, in face `f`, the clip coordinates
 //! `(x, y, w) = (right·d, up·d, dir·d)`; `x/w` and `y/w` lie in `[-1, 1]` inside the face
 //! and map to texel coordinates `(x/w + 1)·res/2` (row 0 at `y/w = −1`, OpenGL window
 //! order); `w` is the face-axis depth.
 
-use glam::{Mat4, Vec3, Vec4};
+use std::ops::Range;
+use std::sync::Arc;
+
+use glam::{DMat3, Mat4, Vec3, Vec4};
+use rayon::prelude::*;
+
+use crate::error::{EngineError, Result};
+use crate::geometry::CurveSet;
 
 /// How many faces a cube has.
 pub const FACE_COUNT: usize = 6;
@@ -100,6 +108,82 @@ pub fn near_depth(light: Vec3) -> f32 {
     1e-5 * (1.0 + light.abs().max_element())
 }
 
+/// The memory a cube-map shadow provider needs for `lights` lights' maps of `face_bytes`
+/// a face: six finished faces per light, and as many again for each chunk drawn at once
+/// (one per thread). Providers check it against the budget before allocating anything.
+pub fn cube_maps_bytes(lights: usize, face_bytes: f64) -> f64 {
+    lights as f64 * FACE_COUNT as f64 * face_bytes * (1.0 + rayon::current_num_threads() as f64)
+}
+
+/// Every strand of a frame's hair in world space, as the cube-face shadow providers draw
+/// it: points with their radii in `w` (scaled by the matrix's mean scale `|det|^(1/3)`, as
+/// the Mitsuba export does), and each strand of two points or more as its range of
+/// points. Strands rather than a list of segments: a drawer walks a strand's points in
+/// order, so each point is projected once and nothing per segment is stored.
+#[derive(Clone, Debug, Default)]
+pub struct WorldStrands {
+    pub points: Vec<Vec4>,
+    pub strands: Vec<Range<u32>>,
+    segments: usize,
+}
+
+impl WorldStrands {
+    /// The strands of `occluders` (each curve set with its world-from-object matrix);
+    /// `provider` names the stage in errors (a strand that overruns its points, more
+    /// points than `u32` indices reach).
+    pub fn new(occluders: &[(Arc<CurveSet>, Mat4)], provider: &str) -> Result<WorldStrands> {
+        let total: usize = occluders.iter().map(|(c, _)| c.points.len()).sum();
+        if total > u32::MAX as usize {
+            return Err(EngineError::InvalidScene(format!("{provider}: {total} hair points are too many")));
+        }
+        let mut points = Vec::with_capacity(total);
+        let mut strands = Vec::new();
+        let mut segments = 0;
+        for (k, (curves, m)) in occluders.iter().enumerate() {
+            let base = points.len();
+            let len = curves.points.len();
+            let scale = DMat3::from_mat4(m.as_dmat4()).determinant().abs().cbrt() as f32;
+            let mut world: Vec<Vec4> = curves
+                .points
+                .par_iter()
+                .with_min_len(4096)
+                .map(|&(p, r)| m.transform_point3(p).extend(r * scale))
+                .collect();
+            points.append(&mut world);
+            for (i, &start) in curves.strand_starts.iter().enumerate() {
+                let start = start as usize;
+                let end = curves.strand_starts.get(i + 1).map_or(len, |&e| e as usize);
+                if start > end || end > len {
+                    return Err(EngineError::InvalidScene(format!(
+                        "{provider}: strand {i} of curve set {k} spans points {start}..{end} of {len}"
+                    )));
+                }
+                if end - start >= 2 {
+                    strands.push((base + start) as u32..(base + end) as u32);
+                    segments += end - start - 1;
+                }
+            }
+        }
+        Ok(WorldStrands { points, strands, segments })
+    }
+
+    /// How many segments the strands have.
+    pub fn segment_count(&self) -> usize {
+        self.segments
+    }
+
+    /// Strands per chunk when they are drawn in parallel into per-chunk maps of
+    /// `face_bytes` a face and merged: a few chunks per thread balance the load when
+    /// other work shares the cores, bounded so that the maps (rarely more than three
+    /// faces per chunk) stay within about half a gigabyte, and no chunk smaller than
+    /// about 4096 segments, whose maps would cost more to merge than to draw.
+    pub fn chunk_len(&self, face_bytes: usize) -> usize {
+        let by_memory = ((512usize << 20) / (3 * face_bytes.max(1))).max(1);
+        let chunks = (rayon::current_num_threads() * 2).min(by_memory).min(self.segments.div_ceil(4096)).max(1);
+        self.strands.len().div_ceil(chunks).max(1)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -135,5 +219,23 @@ mod tests {
         assert!((t0 - 0.25).abs() < 1e-6 && (t1 - 0.75).abs() < 1e-6);
         assert!(clip_segment(Vec3::new(2.0, 0.0, 1.0), Vec3::new(3.0, 0.0, 1.0), 1e-3).is_none());
         assert!(clip_segment(Vec3::new(0.0, 0.0, -1.0), Vec3::new(0.0, 0.0, -2.0), 1e-3).is_none());
+    }
+
+    #[test]
+    fn world_strands_keep_strands_of_two_points_or_more_and_scale_radii() {
+        let curves = CurveSet {
+            points: vec![(Vec3::ZERO, 0.1), (Vec3::X, 0.1), (Vec3::Y, 0.2), (Vec3::Z, 0.1), (Vec3::ONE, 0.1)],
+            strand_starts: vec![0, 2, 3],
+            strand_colours: vec![[1.0; 4]; 3],
+            ..Default::default()
+        };
+        let m = Mat4::from_scale(Vec3::splat(2.0));
+        let w = WorldStrands::new(&[(Arc::new(curves), m)], "test").unwrap();
+        assert_eq!(w.strands, vec![0..2, 3..5]);
+        assert_eq!(w.segment_count(), 2);
+        assert_eq!(w.points[4], Vec4::new(2.0, 2.0, 2.0, 0.2));
+        let bad = CurveSet { points: vec![(Vec3::ZERO, 0.1)], strand_starts: vec![0, 3], ..Default::default() };
+        let e = WorldStrands::new(&[(Arc::new(bad), Mat4::IDENTITY)], "test").unwrap_err().to_string();
+        assert!(e.contains("test: strand 0 of curve set 0 spans points 0..3 of 1"), "{e}");
     }
 }

@@ -148,6 +148,12 @@ impl PartialEq for ParamValue {
 }
 
 impl ParamValue {
+    /// A number given as `f32` (a stage's option), as the `f64` it prints as: a default of
+    /// `0.02f32` lists as 0.02, not 0.019999999552965164.
+    pub fn number_f32(x: f32) -> ParamValue {
+        ParamValue::Number(x.to_string().parse().unwrap_or(f64::from(x)))
+    }
+
     pub fn kind(&self) -> ParamKind {
         match self {
             ParamValue::Number(_) => ParamKind::Number,

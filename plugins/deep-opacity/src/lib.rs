@@ -176,11 +176,6 @@ impl Default for DeepOpacityFactory {
     }
 }
 
-/// An `f32` as the `f64` it prints as (0.02, not 0.019999999552965164), for listings.
-fn shortest(x: f32) -> f64 {
-    x.to_string().parse().unwrap_or(f64::from(x))
-}
-
 impl DeepOpacityFactory {
     pub fn new(o: DeepOpacityOptions) -> DeepOpacityFactory {
         let specs = vec![
@@ -196,22 +191,22 @@ impl DeepOpacityFactory {
             ),
             ParamSpec::optional(
                 "layer_thickness",
-                ParamValue::Number(shortest(o.layer_thickness)),
+                ParamValue::number_f32(o.layer_thickness),
                 "the first layer's thickness as a fraction of the hair's depth extent from the light; each next layer is twice as thick",
             ),
             ParamSpec::optional(
                 "absorption",
-                ParamValue::Number(shortest(o.absorption)),
+                ParamValue::number_f32(o.absorption),
                 "optical depth of hair covering a texel once: a layer of strands covering a fraction c lets exp(-absorption c) through",
             ),
             ParamSpec::optional(
                 "filter",
-                ParamValue::Number(shortest(o.filter)),
+                ParamValue::number_f32(o.filter),
                 "radius in texels of the tent filter over the maps at lookup, 1 (bilinear) to 16",
             ),
             ParamSpec::optional(
                 "depth_bias",
-                ParamValue::Number(shortest(o.depth_bias)),
+                ParamValue::number_f32(o.depth_bias),
                 "how far in front of a point, relative to the first hair depth, it is looked up (keeps strands from shadowing themselves)",
             ),
         ];
@@ -263,7 +258,7 @@ impl ShadowProviderFactory for DeepOpacityFactory {
         // checked against the memory budget before anything is allocated.
         if !occluders.is_empty() {
             let per_face = (options.resolution as f64).powi(2) * 4.0 * (1.0 + options.layers as f64);
-            let bytes = lights.len() as f64 * 6.0 * per_face * (1.0 + rayon::current_num_threads() as f64);
+            let bytes = grsh_engine::cube_faces::cube_maps_bytes(lights.len(), per_face);
             grsh_engine::budget::check(
                 &format!(
                     "the deep opacity maps ({} lights, {}² texels a face, {} layers)",

@@ -2,16 +2,19 @@
 //! points up in them.
 
 use std::fmt;
+use std::ops::Range;
 use std::sync::Arc;
 use std::time::Instant;
 
 use grsh_engine::budget;
-use grsh_engine::cube_faces::{clip_coords, clip_segment, dominant_face, near_depth, view_projection, FACE_COUNT};
-use grsh_engine::glam::{DMat3, Mat4, Vec3, Vec4};
+use grsh_engine::cube_faces::{
+    clip_coords, clip_segment, dominant_face, near_depth, view_projection, WorldStrands, FACE_COUNT,
+};
+use grsh_engine::glam::{Mat4, Vec3, Vec4};
 use grsh_engine::{CurveSet, EngineError, PointLight, Result, ShadowProvider};
 use rayon::prelude::*;
 
-use crate::{DeepOpacityOptions, MAX_LAYERS, MAX_WIDTH_TEXELS};
+use crate::{DeepOpacityOptions, MAX_FILTER, MAX_LAYERS, MAX_WIDTH_TEXELS};
 
 /// Fixed-point units per texel² of coverage while maps are drawn: integer sums are the
 /// same in any order, which keeps the maps independent of the thread count. 2⁻²⁰ keeps
@@ -39,57 +42,15 @@ struct LightMaps {
     faces: [FaceMaps; FACE_COUNT],
 }
 
-/// Every strand in world space: points with their radii in `w`, and the index of each
-/// segment's first point.
-struct WorldHair {
-    points: Vec<Vec4>,
-    segments: Vec<u32>,
-}
-
-impl WorldHair {
-    fn new(occluders: &[(Arc<CurveSet>, Mat4)]) -> Result<WorldHair> {
-        let total: usize = occluders.iter().map(|(c, _)| c.points.len()).sum();
-        if total > u32::MAX as usize {
-            return Err(EngineError::InvalidScene(format!("deep-opacity: {total} hair points are too many")));
-        }
-        let mut points = Vec::with_capacity(total);
-        let mut segments = Vec::new();
-        for (k, (curves, m)) in occluders.iter().enumerate() {
-            let base = points.len();
-            let len = curves.points.len();
-            let scale = DMat3::from_mat4(m.as_dmat4()).determinant().abs().cbrt() as f32;
-            let mut world: Vec<Vec4> = curves
-                .points
-                .par_iter()
-                .with_min_len(4096)
-                .map(|&(p, r)| m.transform_point3(p).extend(r * scale))
-                .collect();
-            points.append(&mut world);
-            for (i, &start) in curves.strand_starts.iter().enumerate() {
-                let start = start as usize;
-                let end = curves.strand_starts.get(i + 1).map_or(len, |&e| e as usize);
-                if start > end || end > len {
-                    return Err(EngineError::InvalidScene(format!(
-                        "deep-opacity: strand {i} of curve set {k} spans points {start}..{end} of {len}"
-                    )));
-                }
-                segments.extend((start..end.saturating_sub(1)).map(|j| (base + j) as u32));
-            }
-        }
-        Ok(WorldHair { points, segments })
-    }
-}
-
 /// Which layer a sample `delta` behind the first hair depth adds to: the last one also
 /// takes everything deeper than the bounds.
+/// The bounds increase, so the layer is the number of inner bounds at or before `delta`,
+/// counted without branches: samples' layers follow no pattern a branch predictor could
+/// learn. A NaN `delta` is in layer 0.
 #[inline]
 fn layer_of(bounds: &[f32], delta: f32) -> usize {
     let layers = bounds.len() - 1;
-    let mut k = 0;
-    while k + 1 < layers && delta >= bounds[k + 1] {
-        k += 1;
-    }
-    k
+    bounds[1..layers].iter().map(|&b| usize::from(delta >= b)).sum()
 }
 
 /// A point in a face's screen space: texel coordinates, face-axis depth, the strand's
@@ -193,6 +154,7 @@ impl Raster {
         let steps = ceil(len).clamp(1, 4 * self.res);
         let inv = 1.0 / steps as f32;
         let step = len * inv;
+        let (nx, ny) = (-dy / len, dx / len);
         for i in 0..steps {
             let t = (i as f32 + 0.5) * inv;
             // Depth and width linear along the segment rather than perspective-correct:
@@ -200,18 +162,14 @@ impl Raster {
             let width = (a.width + t * (b.width - a.width)).min(MAX_WIDTH_TEXELS);
             let (sx, sy) = (xa + t * dx, ya + t * dy);
             let w = a.w + t * (b.w - a.w);
-            if width <= 1.0 {
-                sample(sx, sy, step * width, w);
-            } else {
-                // Wider than a texel: spread across the strand so that no texel gets more
-                // than its share.
-                let across = ceil(width);
-                let (nx, ny) = (-dy / len, dx / len);
-                let m = step * width / across as f32;
-                for j in 0..across {
-                    let o = width * ((j as f32 + 0.5) / across as f32 - 0.5);
-                    sample(sx + o * nx, sy + o * ny, m, w);
-                }
+            // Wider than a texel: spread across the strand so that no texel gets more than
+            // its share. One call of `sample` (the offset is exactly 0 for a single one)
+            // lets it be inlined into this loop.
+            let (across, m) =
+                if width <= 1.0 { (1, step * width) } else { (ceil(width), step * width / ceil(width) as f32) };
+            for j in 0..across {
+                let o = width * ((j as f32 + 0.5) / across as f32 - 0.5);
+                sample(sx + o * nx, sy + o * ny, m, w);
             }
         }
     }
@@ -315,7 +273,7 @@ fn merge_faces<T: Copy + Default>(a: Faces<T>, b: Faces<T>, f: impl Fn(T, T) -> 
 }
 
 impl LightMaps {
-    fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldHair) -> LightMaps {
+    fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands) -> LightMaps {
         let res = options.resolution as usize;
         let layers = options.layers as usize;
         let near = near_depth(light);
@@ -334,72 +292,70 @@ impl LightMaps {
         let first = (options.layer_thickness * extent).max(1e-6 * (1.0 + hi));
         let bounds: Vec<f32> = (0..=layers).map(|k| first * ((1u64 << k) - 1) as f32).collect();
 
-        let n = hair.segments.len();
-        // Per-chunk maps merged by minimum and by integer sum: a few chunks per thread
-        // balance the load when other work shares the cores, bounded so that the maps
-        // (rarely more than three faces per chunk) stay within about half a gigabyte.
-        let face_bytes = res * res * 4 * layers;
-        let by_memory = ((512usize << 20) / (3 * face_bytes)).max(1);
-        let chunks = (rayon::current_num_threads() * 2).min(by_memory).min(n.div_ceil(4096)).max(1);
-        let chunk_len = n.div_ceil(chunks).max(1);
-        // Every point projected once into the face it lies in: most segments have both
-        // ends in one face and need no clipping or division of their own, in either pass.
-        let projected: Vec<Option<Screen>> =
-            hair.points.par_iter().with_min_len(4096).map(|p| raster.project(p.truncate() - light, p.w)).collect();
-        let segment = |i: u32| {
-            let (i, j) = (i as usize, i as usize + 1);
-            let (a, b) = (hair.points[i], hair.points[j]);
-            ((a.truncate() - light, a.w, projected[i]), (b.truncate() - light, b.w, projected[j]))
+        // Per-chunk maps merged by minimum and by integer sum, so the maps do not depend on
+        // the thread count.
+        let chunk_len = hair.chunk_len(res * res * 4 * layers);
+        // Each strand walked point by point: a point is projected once, into the face it
+        // lies in, and most segments have both ends in one face and need no clipping or
+        // division of their own.
+        let walk = |chunk: &[Range<u32>], mut emit: &mut dyn FnMut(usize, Screen, Screen)| {
+            for strand in chunk {
+                let points = &hair.points[strand.start as usize..strand.end as usize];
+                let at = |p: Vec4| {
+                    let d = p.truncate() - light;
+                    (d, p.w, raster.project(d, p.w))
+                };
+                let mut a = at(points[0]);
+                for &p in &points[1..] {
+                    let b = at(p);
+                    raster.faces(a, b, &mut emit);
+                    a = b;
+                }
+            }
         };
 
         // 1. The nearest depth of the hair's samples per texel.
         let depth: Faces<f32> = hair
-            .segments
+            .strands
             .par_chunks(chunk_len)
             .map(|chunk| {
                 let mut maps: Faces<f32> = Default::default();
-                for &i in chunk {
-                    let (a, b) = segment(i);
-                    raster.faces(a, b, |face, a, b| {
-                        let map = maps[face].get(res * res, f32::INFINITY);
-                        raster.samples(a, b, |sx, sy, _, w| {
-                            if let Some(t) = nearest(res, sx, sy) {
-                                map[t] = map[t].min(w);
-                            }
-                        });
+                walk(chunk, &mut |face, a, b| {
+                    let map = maps[face].get(res * res, f32::INFINITY);
+                    raster.samples(a, b, |sx, sy, _, w| {
+                        if let Some(t) = nearest(res, sx, sy) {
+                            map[t] = map[t].min(w);
+                        }
                     });
-                }
+                });
                 maps
             })
             .reduce(Default::default, |a, b| merge_faces(a, b, f32::min));
 
         // 2. Coverage per layer behind that depth, in fixed point.
         let coverage: Faces<u32> = hair
-            .segments
+            .strands
             .par_chunks(chunk_len)
             .map(|chunk| {
                 let mut maps: Faces<u32> = Default::default();
-                for &i in chunk {
-                    let (a, b) = segment(i);
-                    raster.faces(a, b, |face, a, b| {
-                        let d0 = &depth[face].0;
-                        let map = maps[face].get(res * res * layers, 0);
-                        raster.samples(a, b, |sx, sy, mass, w| {
-                            // The layer is chosen once per sample, behind the first depth of
-                            // the texel the sample lies in (which the sample itself wrote to in
-                            // the first pass, so it is never behind the sample), and its four
-                            // texels all get the sample's coverage in that layer.
-                            let Some(centre) = nearest(res, sx, sy) else { return };
-                            let k = layer_of(&bounds, w - d0[centre]);
-                            let (texels, weights) = bilinear(res, sx, sy);
-                            let q = mass * COVERAGE_SCALE;
-                            for (t, weight) in texels.into_iter().zip(weights) {
-                                let c = &mut map[t * layers + k];
-                                *c = c.saturating_add((q * weight + 0.5) as u32);
-                            }
-                        });
+                walk(chunk, &mut |face, a, b| {
+                    let d0 = &depth[face].0;
+                    let map = maps[face].get(res * res * layers, 0);
+                    raster.samples(a, b, |sx, sy, mass, w| {
+                        // The layer is chosen once per sample, behind the first depth of
+                        // the texel the sample lies in (which the sample itself wrote to in
+                        // the first pass, so it is never behind the sample), and its four
+                        // texels all get the sample's coverage in that layer.
+                        let Some(centre) = nearest(res, sx, sy) else { return };
+                        let k = layer_of(&bounds, w - d0[centre]);
+                        let (texels, weights) = bilinear(res, sx, sy);
+                        let q = mass * COVERAGE_SCALE;
+                        for (t, weight) in texels.into_iter().zip(weights) {
+                            let c = &mut map[t * layers + k];
+                            *c = c.saturating_add((q * weight + 0.5) as u32);
+                        }
                     });
-                }
+                });
                 maps
             })
             .reduce(Default::default, |a, b| merge_faces(a, b, u32::saturating_add));
@@ -476,14 +432,20 @@ impl LightMaps {
         // the hair of the nearer ones.
         let mut cum = [0.0f32; MAX_LAYERS as usize];
         let cum = &mut cum[..layers];
+        // The columns' weights once, not once per row (the same arithmetic, so the same
+        // bits).
+        let mut column_weights = [0.0f32; 2 * MAX_FILTER as usize + 2];
+        let column_weights = &mut column_weights[..x_hi - x_lo + 1];
+        for (i, wx) in column_weights.iter_mut().enumerate() {
+            *wx = 1.0 - (((x_lo + i) as f32 + 0.5 - sx).abs() / r);
+        }
         let (mut depth, mut with_depth, mut total) = (0.0f32, 0.0f32, 0.0f32);
         for y in y_lo..=y_hi {
             let wy = 1.0 - ((y as f32 + 0.5 - sy).abs() / r);
             if wy <= 0.0 {
                 continue;
             }
-            for x in x_lo..=x_hi {
-                let wx = 1.0 - ((x as f32 + 0.5 - sx).abs() / r);
+            for (x, &wx) in (x_lo..=x_hi).zip(column_weights.iter()) {
                 if wx <= 0.0 {
                     continue;
                 }
@@ -558,12 +520,12 @@ impl DeepOpacityMaps {
             per_light * lights.len() as f64 + f64::from(512u32 << 20),
             "lower `resolution` or `layers`",
         )?;
-        let hair = WorldHair::new(occluders)?;
+        let hair = WorldStrands::new(occluders, "deep-opacity")?;
         let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair)).collect();
         Ok(DeepOpacityMaps {
             lights: maps,
             options,
-            segments: hair.segments.len(),
+            segments: hair.segment_count(),
             build_seconds: start.elapsed().as_secs_f64(),
         })
     }

@@ -5,7 +5,8 @@ use std::fmt;
 use std::sync::Arc;
 use std::time::Instant;
 
-use grsh_engine::glam::{DMat3, Mat4, Vec3, Vec4};
+use grsh_engine::cube_faces::WorldStrands;
+use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::{CurveSet, EngineError, PointLight, Result, ShadowProvider};
 use rayon::prelude::*;
 
@@ -126,26 +127,22 @@ impl ShadowCube {
         top * (1.0 - fv) + bottom * fv
     }
 
-    fn render(light: Vec3, resolution: u32, options: &ShadowCubeOptions, hair: &WorldHair) -> ShadowCube {
+    fn render(light: Vec3, resolution: u32, options: &ShadowCubeOptions, hair: &WorldStrands) -> ShadowCube {
         let res = resolution as usize;
         let near = 1e-5 * (1.0 + light.abs().max_element());
         let raster = Raster { res, near, widen: options.widen };
-        let n = hair.segments.len();
-        // Per-chunk maps merged by minimum: a few chunks per thread balance the load when
-        // other work shares the cores, bounded so that the maps (rarely more than three
-        // faces per chunk) stay within about half a gigabyte.
-        let face_bytes = res * res * 4;
-        let by_memory = ((512usize << 20) / (3 * face_bytes)).max(1);
-        let chunks = (rayon::current_num_threads() * 2).min(by_memory).min(n.div_ceil(4096)).max(1);
-        let chunk_len = n.div_ceil(chunks).max(1);
+        // Per-chunk maps merged by minimum, so the maps do not depend on the thread count.
+        let chunk_len = hair.chunk_len(res * res * 4);
         let maps = hair
-            .segments
+            .strands
             .par_chunks(chunk_len)
             .map(|chunk| {
                 let mut maps = FaceMaps::default();
-                for &i in chunk {
-                    let (a, b) = (hair.points[i as usize], hair.points[i as usize + 1]);
-                    raster.segment(&mut maps, a.truncate() - light, a.w, b.truncate() - light, b.w);
+                for strand in chunk {
+                    for i in strand.start as usize..strand.end as usize - 1 {
+                        let (a, b) = (hair.points[i], hair.points[i + 1]);
+                        raster.segment(&mut maps, a.truncate() - light, a.w, b.truncate() - light, b.w);
+                    }
                 }
                 maps
             })
@@ -164,47 +161,6 @@ impl ShadowCube {
 #[inline]
 fn cell(s: f32, res: usize) -> usize {
     (s as usize).min(res - 1)
-}
-
-/// Every strand in world space: points with their radii in `w`, and the index of each
-/// segment's first point.
-struct WorldHair {
-    points: Vec<Vec4>,
-    segments: Vec<u32>,
-}
-
-impl WorldHair {
-    fn new(occluders: &[(Arc<CurveSet>, Mat4)]) -> Result<WorldHair> {
-        let total: usize = occluders.iter().map(|(c, _)| c.points.len()).sum();
-        if total > u32::MAX as usize {
-            return Err(EngineError::InvalidScene(format!("shadow-cube: {total} hair points are too many")));
-        }
-        let mut points = Vec::with_capacity(total);
-        let mut segments = Vec::new();
-        for (k, (curves, m)) in occluders.iter().enumerate() {
-            let base = points.len();
-            let len = curves.points.len();
-            let scale = DMat3::from_mat4(m.as_dmat4()).determinant().abs().cbrt() as f32;
-            let mut world: Vec<Vec4> = curves
-                .points
-                .par_iter()
-                .with_min_len(4096)
-                .map(|&(p, r)| m.transform_point3(p).extend(r * scale))
-                .collect();
-            points.append(&mut world);
-            for (i, &start) in curves.strand_starts.iter().enumerate() {
-                let start = start as usize;
-                let end = curves.strand_starts.get(i + 1).map_or(len, |&e| e as usize);
-                if start > end || end > len {
-                    return Err(EngineError::InvalidScene(format!(
-                        "shadow-cube: strand {i} of curve set {k} spans points {start}..{end} of {len}"
-                    )));
-                }
-                segments.extend((start..end.saturating_sub(1)).map(|j| (base + j) as u32));
-            }
-        }
-        Ok(WorldHair { points, segments })
-    }
 }
 
 /// The provider: one [`ShadowCube`] per light, in the render's light order.
@@ -254,14 +210,14 @@ impl ShadowCubes {
                 l.position
             )));
         }
-        let hair = WorldHair::new(occluders)?;
+        let hair = WorldStrands::new(occluders, "shadow-cube")?;
         let cubes =
             lights.iter().map(|l| ShadowCube::render(l.position.as_vec3(), resolution, &options, &hair)).collect();
         Ok(ShadowCubes {
             cubes,
             resolution,
             options,
-            segments: hair.segments.len(),
+            segments: hair.segment_count(),
             build_seconds: start.elapsed().as_secs_f64(),
         })
     }

@@ -119,8 +119,7 @@ impl ShadowCubeFactory {
             ),
             ParamSpec::optional(
                 "depth_bias",
-                // Printed as the f32 it is (0.01, not 0.009999999776482582).
-                ParamValue::Number(options.depth_bias.to_string().parse().unwrap_or(0.01)),
+                ParamValue::number_f32(options.depth_bias),
                 "how much deeper than the stored depth, relative to it, a point must lie to be shadowed",
             ),
             ParamSpec::optional("pcf", ParamValue::Bool(options.pcf), "2x2 percentage-closer filtering of lookups"),
@@ -168,8 +167,7 @@ impl ShadowProviderFactory for ShadowCubeFactory {
         // thread), before anything is drawn: `resolution = 16384` with three lights is
         // an error, not an abort.
         if !occluders.is_empty() {
-            let maps = lights.len() as f64 * 6.0 * (1.0 + rayon::current_num_threads() as f64);
-            let bytes = maps * (resolution as f64).powi(2) * 4.0;
+            let bytes = grsh_engine::cube_faces::cube_maps_bytes(lights.len(), (resolution as f64).powi(2) * 4.0);
             grsh_engine::budget::check(
                 &format!("the shadow cube ({} lights, {resolution}² texels a face)", lights.len()),
                 bytes,
