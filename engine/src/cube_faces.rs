@@ -118,8 +118,8 @@ pub fn cube_maps_bytes(lights: usize, face_bytes: f64) -> f64 {
 /// Every strand of a frame's hair in world space, as the cube-face shadow providers draw
 /// it: points with their radii in `w` (scaled by the matrix's mean scale `|det|^(1/3)`, as
 /// the Mitsuba export does), and each strand of two points or more as its range of
-/// points. Strands rather than a list of segments: a drawer walks a strand's points in
-/// order, so each point is projected once and nothing per segment is stored.
+/// points. Strands rather than a list of segments: drawers walk a strand's segments in
+/// order, and nothing per segment is stored.
 #[derive(Clone, Debug, Default)]
 pub struct WorldStrands {
     pub points: Vec<Vec4>,

@@ -10,11 +10,11 @@ use grsh_engine::budget;
 use grsh_engine::cube_faces::{
     clip_coords, clip_segment, dominant_face, near_depth, view_projection, WorldStrands, FACE_COUNT,
 };
-use grsh_engine::glam::{Mat4, Vec3, Vec4};
+use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::{CurveSet, EngineError, PointLight, Result, ShadowProvider};
 use rayon::prelude::*;
 
-use crate::{DeepOpacityOptions, MAX_FILTER, MAX_LAYERS, MAX_WIDTH_TEXELS};
+use crate::{DeepOpacityOptions, MAX_LAYERS, MAX_WIDTH_TEXELS};
 
 /// Fixed-point units per texel² of coverage while maps are drawn: integer sums are the
 /// same in any order, which keeps the maps independent of the thread count. 2⁻²⁰ keeps
@@ -162,14 +162,17 @@ impl Raster {
             let width = (a.width + t * (b.width - a.width)).min(MAX_WIDTH_TEXELS);
             let (sx, sy) = (xa + t * dx, ya + t * dy);
             let w = a.w + t * (b.w - a.w);
-            // Wider than a texel: spread across the strand so that no texel gets more than
-            // its share. One call of `sample` (the offset is exactly 0 for a single one)
-            // lets it be inlined into this loop.
-            let (across, m) =
-                if width <= 1.0 { (1, step * width) } else { (ceil(width), step * width / ceil(width) as f32) };
-            for j in 0..across {
-                let o = width * ((j as f32 + 0.5) / across as f32 - 0.5);
-                sample(sx + o * nx, sy + o * ny, m, w);
+            if width <= 1.0 {
+                sample(sx, sy, step * width, w);
+            } else {
+                // Wider than a texel: spread across the strand so that no texel gets more
+                // than its share.
+                let across = ceil(width);
+                let m = step * width / across as f32;
+                for j in 0..across {
+                    let o = width * ((j as f32 + 0.5) / across as f32 - 0.5);
+                    sample(sx + o * nx, sy + o * ny, m, w);
+                }
             }
         }
     }
@@ -295,19 +298,19 @@ impl LightMaps {
         // Per-chunk maps merged by minimum and by integer sum, so the maps do not depend on
         // the thread count.
         let chunk_len = hair.chunk_len(res * res * 4 * layers);
-        // Each strand walked point by point: a point is projected once, into the face it
-        // lies in, and most segments have both ends in one face and need no clipping or
-        // division of their own.
+        // Every point projected once into the face it lies in: most segments have both
+        // ends in one face and need no clipping or division of their own, in either pass.
+        let projected: Vec<Option<Screen>> =
+            hair.points.par_iter().with_min_len(4096).map(|p| raster.project(p.truncate() - light, p.w)).collect();
         let walk = |chunk: &[Range<u32>], mut emit: &mut dyn FnMut(usize, Screen, Screen)| {
             for strand in chunk {
-                let points = &hair.points[strand.start as usize..strand.end as usize];
-                let at = |p: Vec4| {
-                    let d = p.truncate() - light;
-                    (d, p.w, raster.project(d, p.w))
+                let at = |i: usize| {
+                    let p = hair.points[i];
+                    (p.truncate() - light, p.w, projected[i])
                 };
-                let mut a = at(points[0]);
-                for &p in &points[1..] {
-                    let b = at(p);
+                let mut a = at(strand.start as usize);
+                for i in strand.start as usize + 1..strand.end as usize {
+                    let b = at(i);
                     raster.faces(a, b, &mut emit);
                     a = b;
                 }
@@ -432,20 +435,14 @@ impl LightMaps {
         // the hair of the nearer ones.
         let mut cum = [0.0f32; MAX_LAYERS as usize];
         let cum = &mut cum[..layers];
-        // The columns' weights once, not once per row (the same arithmetic, so the same
-        // bits).
-        let mut column_weights = [0.0f32; 2 * MAX_FILTER as usize + 2];
-        let column_weights = &mut column_weights[..x_hi - x_lo + 1];
-        for (i, wx) in column_weights.iter_mut().enumerate() {
-            *wx = 1.0 - (((x_lo + i) as f32 + 0.5 - sx).abs() / r);
-        }
         let (mut depth, mut with_depth, mut total) = (0.0f32, 0.0f32, 0.0f32);
         for y in y_lo..=y_hi {
             let wy = 1.0 - ((y as f32 + 0.5 - sy).abs() / r);
             if wy <= 0.0 {
                 continue;
             }
-            for (x, &wx) in (x_lo..=x_hi).zip(column_weights.iter()) {
+            for x in x_lo..=x_hi {
+                let wx = 1.0 - ((x as f32 + 0.5 - sx).abs() / r);
                 if wx <= 0.0 {
                     continue;
                 }
