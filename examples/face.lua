@@ -5,6 +5,7 @@
 --   grsh examples/face.lua --headless         renders every style to face-<style>.png
 --   grsh examples/face.lua --fps              prints frames per second while you drag
 --   grsh examples/face.lua --styles FILE.lua  adds the styles FILE.lua defines (see below)
+--   grsh examples/face.lua --seed-styles      adds the seed's five styles (seed_long, ...)
 --
 -- The window: drag with the left mouse button over the head to turn it (an arcball; hair
 -- is drawn unlit at an eighth of its density while you drag), **Hair Lighting** renders the
@@ -12,8 +13,9 @@
 -- ray-traces the head and composites the lit hair, **Path Trace** renders the physically
 -- based picture (Chiang hair BSDF), refining on screen; all run off the UI thread, with
 -- progress and a Cancel button in the status line. File → Save image… writes what the
--- window shows; Style picks a hairstyle; Parameters → Colour… and Length… recolour and
--- regrow it. With no display (or --headless) the script renders each style instead.
+-- window shows; Style picks a hairstyle (long, wavy, curly, bob, ponytail, crop, grown
+-- from the head mesh with the groom modifiers: examples/lib/face_scene.lua); Parameters →
+-- Colour… and Length… recolour and regrow it. With no display (or --headless) the script renders each style instead.
 --
 -- A styles file is a Lua chunk given the style table and the list of names:
 --   local styles, names = ...
@@ -21,6 +23,8 @@
 --                    force = function(...) return {0, 4, 0} end,
 --                    clip = function(...) return {} end }
 --   table.insert(names, 'spiky')
+-- A style with these three functions grows on the scalp ellipsoid, as the seed's did;
+-- one with a `mask` grows from the head mesh (see face_scene.lua for the keys).
 
 local here = (arg and arg[0] or 'face.lua'):match('(.*/)') or './'
 package.path = here .. 'lib/?.lua;' .. package.path
@@ -33,13 +37,15 @@ do
     local a = arg[i]
     if a == '--headless' then options.headless = true
     elseif a == '--fps' then options.fps = true
+    elseif a == '--seed-styles' then
+      for _, name in ipairs(face.seed_style_names) do table.insert(face.style_names, name) end
     elseif a == '--styles' then
       i = i + 1
       local file = arg[i] or error('face.lua: --styles needs a file name', 0)
       local chunk = assert(loadfile(file))
       chunk(face.styles, face.style_names)
     else
-      error(('face.lua: unknown option %q (use --headless, --fps or --styles FILE)'):format(a), 0)
+      error(('face.lua: unknown option %q (use --headless, --fps, --seed-styles or --styles FILE)'):format(a), 0)
     end
     i = i + 1
   end
@@ -48,8 +54,14 @@ end
 -- The head must be there before anything else happens.
 face.head()
 
+-- A style's nodes: its hair and its other parts (the ponytail's tail and tie).
+local function grow_all(name, options)
+  local hair, parts = face.grow(name, options)
+  return {hair, table.unpack(parts)}
+end
+
 local function render_style(name, file)
-  local root = face.scene(face.grow(name))
+  local root = face.scene(grow_all(name))
   gr.render(root, file, 400, 400, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, face.lights())
 end
 
@@ -74,7 +86,7 @@ local state = {
   style = face.style_names[1],
   colour = {face.colour[1], face.colour[2], face.colour[3]},
   length_scale = 1.0,
-  hair = nil,     -- the grown hair node
+  hair = nil,     -- the grown style's nodes: its hair, then its other parts
   root = nil,     -- the scene below the camera
   turn = nil,     -- the arcball's node in it
 }
@@ -99,20 +111,26 @@ local function regrow(what)
   win:status(('growing %s…'):format(what))
   -- Let the status line reach the screen before the (fraction of a second) growth.
   win:later(function()
-    local ok, hair = pcall(face.grow, state.style,
-                           {length_scale = state.length_scale, colour = state.colour})
+    local ok, nodes = pcall(grow_all, state.style, {length_scale = state.length_scale, colour = state.colour})
     if not ok then
       -- The message's first line names the function, the follicle and the cause.
-      win:status(('style %s failed: %s'):format(state.style, tostring(hair):match('[^\n]*')))
+      win:status(('style %s failed: %s'):format(state.style, tostring(nodes):match('[^\n]*')))
       state.style = state.shown_style
       return
     end
-    state.hair = hair
+    state.hair = nodes
     state.shown_style = state.style
-    state.root, state.turn = face.scene(hair)
-    local st = hair:stats()
+    state.root, state.turn = face.scene(nodes)
+    -- Strands and times summed over the style's hair nodes (the tie is a mesh).
+    local strands, segments, seconds = 0, 0, 0
+    for _, node in ipairs(nodes) do
+      if node:name() ~= 'tie' then
+        local st = node:stats()
+        strands, segments, seconds = strands + st.strands, segments + st.segments, seconds + st.seconds
+      end
+    end
     win:status(('%s: %d strands, %d segments, grown in %.2f s — drag to turn the head')
-               :format(what, st.strands, st.segments, st.seconds))
+               :format(what, strands, segments, seconds))
     show_preview(1)
   end)
 end
@@ -142,7 +160,9 @@ win:menu('Parameters', {
     win:colour_dialog{title = 'Hair colour', colour = state.colour, on_change = function(r, g, b)
       state.colour = {r, g, b}
       if state.hair then
-        state.hair:set_colour(state.colour)
+        for _, node in ipairs(state.hair) do
+          if node:name() ~= 'tie' then node:set_colour(state.colour) end
+        end
         show_preview(1)
       end
     end}

@@ -1,4 +1,6 @@
--- face_grooms.lua: face-demo styles built with the groom keys (modifiers, volume), for
+-- face_grooms.lua: an example styles file (face.lua's --styles): the seed's clip-plane
+-- styles with the groom keys (modifiers, volume) added, the step between the seed's
+-- styles and the demo's own, which grow from the head mesh (face_scene.lua), for
 --   grsh examples/face.lua --styles examples/lib/face_grooms.lua
 -- Each reuses a seed style's three functions and adds what makes it look like hair.
 local styles, names = ...
@@ -11,7 +13,7 @@ local function with(base, extra)
 end
 
 -- Long and straight, with volume, clumps, thinner tips, uneven ends, a few strays.
-styles.long_groomed = with(styles.long, {
+styles.seed_long_groomed = with(styles.seed_long, {
   volume = 0.2, lift = 0.3,
   modifiers = {
     {'clump', {count = 400, strength = 0.5, shape = 2}},
@@ -24,7 +26,7 @@ styles.long_groomed = with(styles.long, {
 })
 
 -- Long and wavy.
-styles.long_wavy = with(styles.long, {
+styles.seed_long_wavy = with(styles.seed_long, {
   volume = 0.25, lift = 0.3,
   modifiers = {
     {'clump', {count = 300, strength = 0.6, shape = 1.5}},
@@ -37,7 +39,7 @@ styles.long_wavy = with(styles.long, {
 })
 
 -- Curly: the bob's cut, ringlets in clumps.
-styles.curly = with(styles.bob, {
+styles.seed_curly = with(styles.seed_bob, {
   volume = 0.3, lift = 0.5,
   modifiers = {
     {'clump', {count = 600, strength = 0.7, shape = 0.7}},
@@ -49,15 +51,15 @@ styles.curly = with(styles.bob, {
 })
 
 -- A bob and a crop with volume and texture.
-styles.bob_groomed = with(styles.bob, {
+styles.seed_bob_groomed = with(styles.seed_bob, {
   volume = 0.15, lift = 0.3,
   modifiers = {{'clump', {count = 500, strength = 0.4, shape = 2}}, {'taper', {tip = 0.3}},
                {'trim', {amount = 0.08}}, {'colour_variation', {amount = 0.12}}},
 })
-styles.crop_groomed = with(styles.crop, {
+styles.seed_crop_groomed = with(styles.seed_crop, {
   modifiers = {{'frizz', {amplitude = 0.01}}, {'taper', {tip = 0.4}}, {'colour_variation', {amount = 0.1}}},
 })
 
-for _, n in ipairs({'long_groomed', 'long_wavy', 'curly', 'bob_groomed', 'crop_groomed'}) do
+for _, n in ipairs({'seed_long_groomed', 'seed_long_wavy', 'seed_curly', 'seed_bob_groomed', 'seed_crop_groomed'}) do
   table.insert(names, n)
 end
