@@ -21,6 +21,114 @@ pub fn load_obj(path: &Path) -> Result<TriangleMesh> {
 
 /// Parses OBJ text; `path` is only used in messages.
 pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<TriangleMesh> {
+    parse_models(path, bytes).map(|(_, mesh)| mesh)
+}
+
+/// What a mesh scalp needs of an OBJ file besides its triangles: where each triangle's
+/// corners lie in texture space, and which groups and material its face belongs to.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObjSurface {
+    pub mesh: TriangleMesh,
+    /// The texture coordinates (`vt` u, v) of each triangle's three corners, parallel to
+    /// `mesh.triangles`; empty unless every face corner names one.
+    pub texcoords: Vec<[[f32; 2]; 3]>,
+    /// For each triangle, an index into `labels`.
+    pub label_of: Vec<u32>,
+    /// The names a face was given: the object (`o`), its groups (`g`, any number of
+    /// names) and its material (`usemtl`) at that face, each set once.
+    pub labels: Vec<Vec<String>>,
+}
+
+/// Loads an OBJ file as [`load_obj`] does, with its texture coordinates and each
+/// triangle's object, group and material names.
+pub fn load_obj_surface(path: &Path) -> Result<ObjSurface> {
+    let bytes = std::fs::read(path).map_err(|source| EngineError::Io { path: path.to_path_buf(), source })?;
+    parse_obj_surface(path, &bytes)
+}
+
+/// Parses OBJ text as [`parse_obj`] does, with what [`ObjSurface`] adds.
+pub fn parse_obj_surface(path: &Path, bytes: &[u8]) -> Result<ObjSurface> {
+    let (models, mesh) = parse_models(path, bytes)?;
+    // Texture coordinates only when every face corner names one, for the reason vertex
+    // normals are: tobj makes up an index for a corner without one.
+    let with_texcoords =
+        models.iter().all(|m| !m.mesh.texcoords.is_empty() && m.mesh.texcoord_indices.len() == m.mesh.indices.len())
+            && every_corner_has(bytes, 1);
+    let mut texcoords = Vec::new();
+    if with_texcoords {
+        for m in &models {
+            let uv = |i: u32| [m.mesh.texcoords[2 * i as usize], m.mesh.texcoords[2 * i as usize + 1]];
+            texcoords.extend(m.mesh.texcoord_indices.chunks_exact(3).map(|t| [uv(t[0]), uv(t[1]), uv(t[2])]));
+        }
+    }
+    let (label_of, labels) = face_labels(bytes);
+    if label_of.len() != mesh.triangles.len() || !(texcoords.is_empty() || texcoords.len() == mesh.triangles.len()) {
+        return Err(EngineError::Obj {
+            path: path.to_path_buf(),
+            line: 1,
+            message: format!(
+                "cannot match the file's {} triangles to its faces' groups ({} found)",
+                mesh.triangles.len(),
+                label_of.len()
+            ),
+        });
+    }
+    Ok(ObjSurface { mesh, texcoords, label_of, labels })
+}
+
+/// Each triangle's label set (tobj splits faces of n corners into n - 2 triangles, in the
+/// file's order, and drops faces of fewer than 3) and the distinct sets.
+fn face_labels(bytes: &[u8]) -> (Vec<u32>, Vec<Vec<String>>) {
+    let text = String::from_utf8_lossy(bytes);
+    let (mut object, mut groups, mut material) = (Vec::<String>::new(), Vec::<String>::new(), Vec::<String>::new());
+    let mut labels: Vec<Vec<String>> = Vec::new();
+    let mut label_of = Vec::new();
+    let mut current: Option<u32> = None;
+    let mut logical = String::new();
+    for raw in text.lines() {
+        // tobj joins lines ending in a backslash, so do we.
+        if let Some(stripped) = raw.strip_suffix('\\') {
+            logical.push_str(stripped);
+            logical.push(' ');
+            continue;
+        }
+        logical.push_str(raw);
+        let line = std::mem::take(&mut logical);
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some("o") => (object, current) = (words.map(String::from).collect(), None),
+            Some("g") => (groups, current) = (words.map(String::from).collect(), None),
+            Some("usemtl") => {
+                let name = line.trim_start().strip_prefix("usemtl").unwrap_or("").trim().to_string();
+                (material, current) = (vec![name], None);
+            }
+            Some("f") => {
+                let corners = words.count();
+                if corners < 3 {
+                    continue;
+                }
+                let index = *current.get_or_insert_with(|| {
+                    let mut set: Vec<String> = object.iter().chain(&groups).chain(&material).cloned().collect();
+                    set.sort();
+                    set.dedup();
+                    match labels.iter().position(|l| *l == set) {
+                        Some(i) => i as u32,
+                        None => {
+                            labels.push(set);
+                            (labels.len() - 1) as u32
+                        }
+                    }
+                });
+                label_of.extend(std::iter::repeat_n(index, corners - 2));
+            }
+            _ => {}
+        }
+    }
+    (label_of, labels)
+}
+
+/// Parses OBJ text into tobj's models and the one mesh of all their faces.
+fn parse_models(path: &Path, bytes: &[u8]) -> Result<(Vec<tobj::Model>, TriangleMesh)> {
     let fail = |line: usize, message: String| EngineError::Obj { path: path.to_path_buf(), line, message };
     let opts = tobj::LoadOptions { triangulate: true, single_index: false, ignore_points: true, ignore_lines: true };
     let mut reader = BufReader::new(bytes);
@@ -52,18 +160,18 @@ pub fn parse_obj(path: &Path, bytes: &[u8]) -> Result<TriangleMesh> {
     // corner without one (the previous corner's), which would shade with a wrong normal.
     let with_normals =
         models.iter().all(|m| !m.mesh.normals.is_empty() && m.mesh.normal_indices.len() == m.mesh.indices.len())
-            && every_corner_has_a_normal(bytes);
+            && every_corner_has(bytes, 2);
     if with_normals {
         mesh = with_vertex_normals(&models, &mesh);
     }
-    Ok(mesh)
+    Ok((models, mesh))
 }
 
-/// Whether every `f` line's vertices all have the `v//vn` or `v/vt/vn` form.
-fn every_corner_has_a_normal(bytes: &[u8]) -> bool {
+/// Whether every `f` line's vertices all name the `part`th index (1: `v/vt`, 2: `v//vn`).
+fn every_corner_has(bytes: &[u8], part: usize) -> bool {
     String::from_utf8_lossy(bytes).lines().all(|l| {
         let mut words = l.split_whitespace();
-        words.next() != Some("f") || words.all(|w| w.split('/').nth(2).is_some_and(|n| !n.is_empty()))
+        words.next() != Some("f") || words.all(|w| w.split('/').nth(part).is_some_and(|n| !n.is_empty()))
     })
 }
 
@@ -256,6 +364,29 @@ mod tests {
         assert!(!m.is_smooth());
         let m = parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
         assert!(!m.is_smooth());
+    }
+
+    #[test]
+    fn surfaces_keep_texture_coordinates_and_each_triangles_groups_and_material() {
+        let s = parse_obj_surface(
+            Path::new("t.obj"),
+            b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 0.5 0\nvt 0.5 1\nvt 0 1\n\
+              o head\ng scalp crown\nusemtl hair\nf 1/1 2/2 3/3 4/4\ng face\nf 1/1 2/2 3/3\n",
+        )
+        .unwrap();
+        assert_eq!(s.mesh.triangles.len(), 3);
+        assert_eq!(s.texcoords.len(), 3);
+        assert_eq!(s.texcoords[0], [[0.0, 0.0], [0.5, 0.0], [0.5, 1.0]]);
+        let names = |t: usize| s.labels[s.label_of[t] as usize].join(" ");
+        assert_eq!(names(0), "crown hair head scalp");
+        assert_eq!(names(1), "crown hair head scalp");
+        assert_eq!(names(2), "face hair head");
+        // A face without texture coordinates: none are kept.
+        let s = parse_obj_surface(Path::new("t.obj"), b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\nf 1 2 3\n")
+            .unwrap();
+        assert!(s.texcoords.is_empty());
+        assert_eq!(s.label_of, vec![0, 0]);
+        assert_eq!(s.labels, vec![Vec::<String>::new()]);
     }
 
     #[test]

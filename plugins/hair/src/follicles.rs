@@ -375,20 +375,30 @@ impl std::fmt::Debug for ScalpMesh {
     }
 }
 
-/// Candidate follicles spread by area over the mesh's triangles: triangle `t` of area `A`
-/// gets `floor(A·density + u_t)` points (`u_t` uniform per triangle), each uniform in the
-/// triangle, with the face's unit normal; `(theta, phi)` and the offset are taken from
-/// the spec's centre and radii, as for the ellipsoid. Also returns each candidate's
-/// `(x, y, z, u, v)`, `u, v` its barycentric coordinates in its triangle, for the mask.
-pub fn mesh_candidates(spec: &HairSpec, mesh: &grsh_engine::TriangleMesh) -> Result<(Vec<Follicle>, Vec<f64>)> {
+/// Candidate follicles spread by area over the mesh's triangles (those `chosen` marks,
+/// or all): triangle `t` of area `A` gets `floor(A·density + u_t)` points (`u_t` uniform
+/// per triangle), each uniform in the triangle, with the face's unit normal; `(theta,
+/// phi)` and the offset are taken from the spec's centre and radii, as for the ellipsoid.
+/// Also returns each candidate's `(x, y, z, u, v)` for the mask: `u, v` are its texture
+/// coordinates, interpolated from the triangle's corners, when the file has them, else its
+/// barycentric coordinates in its triangle.
+pub fn mesh_candidates(
+    spec: &HairSpec,
+    surface: &grsh_engine::obj::ObjSurface,
+    chosen: Option<&[bool]>,
+) -> Result<(Vec<Follicle>, Vec<f64>)> {
+    let mesh = &surface.mesh;
     let tri = |t: &[u32; 3]| {
         let p = |i: u32| mesh.positions[i as usize].as_dvec3();
         (p(t[0]), p(t[1]), p(t[2]))
     };
+    let is_chosen = |ti: usize| chosen.is_none_or(|c| c[ti]);
     let area: f64 = mesh
         .triangles
         .iter()
-        .map(|t| {
+        .enumerate()
+        .filter(|(ti, _)| is_chosen(*ti))
+        .map(|(_, t)| {
             let (a, b, c) = tri(t);
             0.5 * (b - a).cross(c - a).length()
         })
@@ -404,6 +414,9 @@ pub fn mesh_candidates(spec: &HairSpec, mesh: &grsh_engine::TriangleMesh) -> Res
     let mut follicles = Vec::with_capacity(estimate as usize + 16);
     let mut args = Vec::with_capacity(5 * (estimate as usize + 16));
     for (ti, t) in mesh.triangles.iter().enumerate() {
+        if !is_chosen(ti) {
+            continue;
+        }
         let (a, b, c) = tri(t);
         let cross = (b - a).cross(c - a);
         let area = 0.5 * cross.length();
@@ -417,7 +430,15 @@ pub fn mesh_candidates(spec: &HairSpec, mesh: &grsh_engine::TriangleMesh) -> Res
             let offset = x - spec.centre;
             let (theta, phi) = angles_of((offset / spec.radii).normalize_or(DVec3::Y));
             follicles.push(Follicle { theta, phi, offset, index: follicles.len() as u32, normal });
-            args.extend_from_slice(&[x.x, x.y, x.z, u, v]);
+            let (s, t) = match surface.texcoords.get(ti) {
+                Some([ta, tb, tc]) => {
+                    let at =
+                        |k: usize| ta[k] as f64 + (tb[k] as f64 - ta[k] as f64) * u + (tc[k] as f64 - ta[k] as f64) * v;
+                    (at(0), at(1))
+                }
+                None => (u, v),
+            };
+            args.extend_from_slice(&[x.x, x.y, x.z, s, t]);
         }
     }
     Ok((follicles, args))

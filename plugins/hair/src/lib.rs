@@ -50,7 +50,8 @@
 //! | `volume`          | number            | `0`                  | scene units, ≥ 0            | strands kept above the strands beneath them; 0: off |
 //! | `lift`            | number            | `0`                  | 0..1                        | roots stand up (pore angle × (1 − lift)) and stiffen |
 //! | `scalp`           | text              | `""`                 | OBJ file                    | a mesh scalp: follicles spread by area over its triangles; `""`: the ellipsoid |
-//! | `mask`            | number field      | `1`                  | weight                      | with `scalp`: `mask(x, y, z, u, v)`; follicles kept where > 0 |
+//! | `mask`            | number field      | `1`                  | weight                      | with `scalp`: `mask(x, y, z, u, v)` (u, v: texture coordinates, else barycentric); follicles kept where > 0 |
+//! | `groups`          | text              | `""`                 | names                       | with `scalp`: OBJ objects, groups or materials (space-separated) whose faces grow hair; `""`: all |
 //! | `collider`        | text              | `"ellipsoid"`        | —                           | `"ellipsoid"`, `"scalp"` (the scalp mesh) or an OBJ file: what strands are kept out of |
 //! | `modifiers`       | modifier list     | none                 | —                           | strand modifiers (registered by plugins) applied after growth, in order |
 //!

@@ -253,7 +253,12 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "mask",
             Returns::Number,
             n(1.0),
-            "with `scalp`: f(x, y, z, u, v) -> weight per candidate follicle (u, v: barycentric in its triangle); kept where > 0, with probability min(weight, 1)",
+            "with `scalp`: f(x, y, z, u, v) -> weight per candidate follicle (u, v: its OBJ texture coordinates, or barycentric in its triangle when the file has none); kept where > 0, with probability min(weight, 1)",
+        ),
+        ParamSpec::optional(
+            "groups",
+            ParamValue::Text(String::new()),
+            "with `scalp`: names of OBJ objects (o), groups (g) or materials (usemtl), separated by spaces; only their faces grow hair (\"\": every face)",
         ),
         ParamSpec::optional(
             "collider",
@@ -450,17 +455,42 @@ impl Fields {
     }
 }
 
+/// The triangles of `surface` whose face has one of the space-separated `groups` names
+/// (object, group or material), or `None` for every triangle when `groups` is empty.
+fn chosen_triangles(surface: &grsh_engine::obj::ObjSurface, file: &str, groups: &str) -> Result<Option<Vec<bool>>> {
+    let wanted: Vec<&str> = groups.split_whitespace().collect();
+    if wanted.is_empty() {
+        return Ok(None);
+    }
+    let label_chosen: Vec<bool> =
+        surface.labels.iter().map(|names| names.iter().any(|n| wanted.contains(&n.as_str()))).collect();
+    let chosen: Vec<bool> = surface.label_of.iter().map(|&l| label_chosen[l as usize]).collect();
+    if !chosen.contains(&true) {
+        let mut names: Vec<&str> = surface.labels.iter().flatten().map(String::as_str).collect();
+        names.sort_unstable();
+        names.dedup();
+        let known = if names.is_empty() { "none".to_string() } else { names.join(", ") };
+        return Err(param_error(format!(
+            "`groups` {groups:?}: no face of `scalp` {file:?} is in one; its objects, groups and materials: {known}"
+        )));
+    }
+    Ok(Some(chosen))
+}
+
 impl crate::follicles::ScalpMesh {
     /// Loads `file`, spreads candidate follicles over it (see
-    /// [`crate::follicles::mesh_candidates`]) and keeps those the `mask` field of `params`
-    /// weighs above 0, each with probability `min(weight, 1)`.
+    /// [`crate::follicles::mesh_candidates`]) over the faces the `groups` of `params` name
+    /// (every face when it is empty), and keeps those the `mask` field weighs above 0, each
+    /// with probability `min(weight, 1)`.
     pub fn load(spec: &HairSpec, file: &str, params: &ParamSet) -> Result<crate::follicles::ScalpMesh> {
-        let mesh = grsh_engine::obj::load_obj(std::path::Path::new(file))
+        let surface = grsh_engine::obj::load_obj_surface(std::path::Path::new(file))
             .map_err(|e| param_error(format!("`scalp` {file:?}: {e}")))?;
-        if mesh.triangles.is_empty() {
+        if surface.mesh.triangles.is_empty() {
             return Err(param_error(format!("`scalp` {file:?} has no triangles")));
         }
-        let (candidates, args) = crate::follicles::mesh_candidates(spec, &mesh)?;
+        let chosen = chosen_triangles(&surface, file, params.text("groups")?)?;
+        let (candidates, args) = crate::follicles::mesh_candidates(spec, &surface, chosen.as_deref())?;
+        let mesh = surface.mesh;
         let weights: Vec<f64> = match params.field("mask")? {
             FieldParam::Const(ParamValue::Number(x)) => vec![*x; candidates.len()],
             FieldParam::Const(v) => {
