@@ -39,7 +39,7 @@ local COLUMNS = 3
 local ROWS = math.ceil(#names / COLUMNS)
 -- One cell per head, in the head mesh's units: wide enough for curly hair, tall enough
 -- for the long styles below the neck.
-local DX, DY = 2.6, 3.6
+local DX, DY = 2.9, 3.6
 local LOOK = {0, 7.1, 0}   -- where the demo's camera looks, on each head
 local TURNS = {ponytail = 115, seed_ponytail = 115}
 local root = gr.node('styles')

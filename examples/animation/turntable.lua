@@ -22,7 +22,7 @@ local frame = gr.frame_number()
 -- One full turn over the run; frame `first` shows the demo's usual three-quarter view.
 local turn = face.TURN + 360 * (frame - first) / (last - first + 1)
 
-local hair = face.grow(style, {density = face.DENSITY / 4})
-local root = face.scene(hair, turn)
+local hair, parts = face.grow(style, {density = face.DENSITY / 4})
+local root = face.scene({hair, table.unpack(parts)}, turn)
 gr.render(root, 'turn-%04d.png', size, size, face.EYE, face.VIEW, face.UP, face.FOV,
           face.AMBIENT, face.lights())

@@ -22,9 +22,13 @@ local size = tonumber(arg and arg[1]) or 240
 local gust = 9.0 * math.sin(math.pi * math.min(t, 2.0) / 2.0) ^ 2
 local long = face.styles.long
 
+-- The demo's long style (grown from the head mesh, resting on it, with its modifiers)
+-- under its own force plus the wind.
 local hair = gr.hair('hair', {
+  scalp = face.HEAD, mask = long.mask, collider = 'scalp',
   centre = face.CENTRE, radii = face.RADII, density = face.DENSITY / 4, segments = 16,
-  length = long.length, clip = long.clip, rigidity = 1.0, pore_angle = 25,
+  length = long.length, rigidity = 1.0, pore_angle = long.pore_angle,
+  volume = long.volume, lift = long.lift, modifiers = long.modifiers,
   colour = {0.45, 0.28, 0.12}, alpha = 0.6, radius = 0.004, seed = 5,
   force = function(theta, phi, fx, fy, fz, x, y, z)
     local f = long.force(theta, phi, fx, fy, fz, x, y, z)

@@ -260,10 +260,10 @@ styles.wavy = {
     return reach(fx, fy, fz, LONG_END, -0.15)
   end,
   force = styles.long.force,
-  volume = 0.2, lift = 0.3, pore_angle = 20,
+  volume = 0.3, lift = 0.35, pore_angle = 20,
   modifiers = {
-    {'wave', {amplitude = 0.11, frequency = 1.4, phase_jitter = 1}},
-    {'clump', {count = 450, strength = 0.75, shape = 0.5}},
+    {'wave', {amplitude = 0.16, frequency = 1.2, phase_jitter = 1}},
+    {'clump', {count = 450, strength = 0.7, shape = 0.5}},
     {'frizz', {amplitude = 0.012}},
     {'taper', {tip = 0.2}},
     {'trim', {amount = 0.12}},
@@ -369,7 +369,8 @@ styles.ponytail = {
   parts = function(options)
     local scale = options.length_scale or 1.0
     local tail = gr.hair('tail', {
-      centre = TIE, radii = {0.1, 0.1, 0.03}, density = 1.1e6, segments = 16,
+      centre = TIE, radii = {0.1, 0.1, 0.03}, segments = 16,
+      density = 1.1e6 * (options.density or M.DENSITY) / M.DENSITY,
       length = function(theta, phi, fx, fy, fz) return 1.55 * scale end,
       -- Gravity, and a pull towards the line just behind the tie that holds the tail
       -- together as it falls.
@@ -405,7 +406,7 @@ styles.crop = {
     local u = clamp(up(fy), -0.6, 1)
     return 0.04 + 0.3 * clamp((u + 0.1) / 1.0, 0, 1) ^ 2 + 0.06 * clamp(fz, 0, 1)
   end,
-  force = {0, -3.0, 2.0}, rigidity = 2.0, pore_angle = 35, segments = 8,
+  force = {0, -3.0, 1.0}, rigidity = 2.0, pore_angle = 35, segments = 8,
   volume = 0.04, lift = 0.4,
   modifiers = {
     -- Strong clumps (spikes) on top, weaker at the short sides and back, where strong
