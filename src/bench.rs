@@ -33,13 +33,14 @@ pub enum Suite {
     /// The standard hair frame: the standard groom on the CC0 head at 512², one light,
     /// full hair lighting, 6 × 512² deep opacity maps, the ray-traced head, the GL blend pass.
     Frame,
-    /// The face demo's frames (examples/face.lua, long hair, at its window's scene size):
+    /// The face demo's frames (examples/face.lua, the seed's long hair, `seed_long`, so
+    /// that the figures compare with earlier ones, at its window's scene size):
     /// interactive preview frames while the head turns, Hair Lighting, Ray Trace.
     Face,
     /// The physically based path tracer on the Mitsuba 3 reference scenes: time and
     /// error against the references (not part of `all`).
     Pbr,
-    /// The path-traced bob (the face demo's bob, `--resolution`² at `--spp`) in one
+    /// The path-traced bob (the face demo's `seed_bob`, `--resolution`² at `--spp`) in one
     /// process against `--tiles` tiles as array tasks on the Slurm cluster that sbatch
     /// reaches (SLURM_CONF; scripts/slurm-one-node.sh starts a private one-node one):
     /// the overhead per task and the time per task (not part of `all`).
@@ -117,6 +118,7 @@ const OWN_CASES: &[Case] = &[Case { script: "spheres.lua", samples: 1 }, Case { 
 /// the binary so that the benchmarks run from an installed copy.
 const HEAD_OBJ: &str = include_str!("../examples/assets/head/head.obj");
 const FACE_SCENE_LUA: &str = include_str!("../examples/lib/face_scene.lua");
+const TIE_OBJ: &str = include_str!("../examples/assets/tie.obj");
 
 /// The stand-in for nonhier.lua: the same spheres, box, materials and lights, with a
 /// stellated icosahedron (`spiky.obj`, 60 triangles) where nonhier has a small stellated
@@ -186,7 +188,8 @@ gr.render(scene, 'arches.png', 256, 256, {0, 2, 30}, {0, 0, -1}, {0, 1, 0}, 50,
 "#;
 
 /// A temporary folder holding what the benchmarks need that grsh carries inside itself:
-/// `head.obj`, `examples/lib/face_scene.lua` (with `examples/assets/head/head.obj`), the
+/// `head.obj`, `examples/lib/face_scene.lua` (with `examples/assets/head/head.obj` and the
+/// ponytail's `examples/assets/tie.obj`), the
 /// stand-in scenes and their meshes. Removed when dropped.
 pub struct Bundle {
     dir: PathBuf,
@@ -211,6 +214,7 @@ impl Bundle {
         write("scenes/floor.obj", "v -1 0 -1\nv 1 0 -1\nv 1 0 1\nv -1 0 1\nf 4 3 2 1\n")?;
         write("examples/lib/face_scene.lua", FACE_SCENE_LUA)?;
         write("examples/assets/head/head.obj", HEAD_OBJ)?;
+        write("examples/assets/tie.obj", TIE_OBJ)?;
         Ok(bundle)
     }
 
@@ -635,12 +639,13 @@ pub(crate) fn load_average() -> String {
 /// buttons and status line), in pixels.
 const FACE_SCENE: (u32, u32) = (760, 565);
 
-/// Builds face.lua's long-hair scene and returns a function that makes a frame of it,
+/// Builds face.lua's scene with the seed's long hair (the style these figures have always
+/// measured; the demo's own styles grow as many strands) and returns a function that makes a frame of it,
 /// turned by a given angle, in a given mode.
 const FACE: &str = r#"
 package.path = EXAMPLES .. '/lib/?.lua;' .. package.path
 local face = require('face_scene')
-local hair = face.grow('long')
+local hair = face.grow('seed_long')
 local root, turn = face.scene(hair)
 local lights = face.lights()
 bench_stats = hair:stats()
@@ -686,7 +691,7 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
         Ok((f, t.elapsed().as_secs_f64()))
     };
     println!(
-        "\nthe face demo: long hair, {strands:.0} strands, {segments:.0} segments, {w}x{h} scene (load average {})",
+        "\nthe face demo: the seed's long hair, {strands:.0} strands, {segments:.0} segments, {w}x{h} scene (load average {})",
         load_average()
     );
     println!("face scene: {source}");

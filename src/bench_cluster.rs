@@ -1,6 +1,7 @@
 //! `grsh bench cluster`: what a Slurm cluster costs and gains on the path-traced bob.
 //!
-//! It renders the face demo's bob with the path tracer twice: in one process on every
+//! It renders the face demo's `seed_bob` (the seed's bob, which these figures have always
+//! measured) with the path tracer twice: in one process on every
 //! core of this machine, and as `--tiles` array tasks of one CPU each, merged by a merge
 //! job, on the cluster that `sbatch` reaches (`SLURM_CONF`). Each task's log holds the
 //! task's own time (`grsh: rendered 1 frame, tile I/N in S s`), so the figures separate
@@ -21,7 +22,7 @@ const BOB: &str = r#"-- grsh bench cluster: the face demo's bob, path traced.
 local here = arg[0]:match('(.*/)') or './'
 package.path = here .. 'examples/lib/?.lua;' .. package.path
 local face = require('face_scene')
-local hair = face.grow('bob')
+local hair = face.grow('seed_bob')
 local root = face.scene(hair)
 gr.render(root, 'bob.png', SIZE, SIZE, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, face.lights(),
           {renderer = 'path', samples = SPP, max_depth = 8})

@@ -5,7 +5,8 @@
 //! - `ball` and `swatch`, the reference scenes of `../shared/reference/hair-pbr` (when
 //!   present), at 64 spp; grsh's error against Mitsuba's 1024-spp reference is printed
 //!   beside the README's 64-spp noise floor;
-//! - `bob`, the face demo's bob (grown by grsh from examples/lib/face_scene.lua, written
+//! - `bob`, the face demo's `seed_bob` (the seed's bob, which these figures have always
+//!   measured; grown by grsh from examples/lib/face_scene.lua, written
 //!   as Mitsuba curve text) on the CC0 head at 512², 16 spp, depth 8; its error is against
 //!   Mitsuba's image of the same spp, so it is two noise levels.
 //!
@@ -223,7 +224,7 @@ struct BenchScene {
     strands: PathBuf,
 }
 
-/// Grows the face demo's bob with grsh, writes it as Mitsuba curve text, and describes
+/// Grows the face demo's `seed_bob` with grsh, writes it as Mitsuba curve text, and describes
 /// the bob scene (head, hair, two physical point lights, a dim environment).
 fn bob_scene(bundle: &Path, scratch: &Path) -> Result<BenchScene, String> {
     let dir = scratch.join("bob");
@@ -233,7 +234,7 @@ fn bob_scene(bundle: &Path, scratch: &Path) -> Result<BenchScene, String> {
     let grow = format!(
         "package.path = {:?} .. '/?.lua;' .. package.path\n\
          local face = require('face_scene')\n\
-         local hair = face.grow('bob')\n\
+         local hair = face.grow('seed_bob')\n\
          local root = face.scene(hair)\n\
          hair:write_strands({:?}, root)\n",
         lib.to_string_lossy(),
