@@ -69,6 +69,7 @@ fn the_factory_is_gr_hair_and_lists_every_parameter() {
             "lift",
             "scalp",
             "mask",
+            "groups",
             "collider",
             "modifiers"
         ]
