@@ -121,12 +121,14 @@ local function regrow(what)
     state.hair = nodes
     state.shown_style = state.style
     state.root, state.turn = face.scene(nodes)
-    -- Strands and times summed over the style's hair nodes (the tie is a mesh).
+    -- Strands and times (growth and modifiers) summed over the style's hair nodes (the
+    -- tie is a mesh).
     local strands, segments, seconds = 0, 0, 0
     for _, node in ipairs(nodes) do
       if node:name() ~= 'tie' then
         local st = node:stats()
-        strands, segments, seconds = strands + st.strands, segments + st.segments, seconds + st.seconds
+        strands, segments = strands + st.strands, segments + st.segments
+        seconds = seconds + st.seconds + st.modifier_seconds
       end
     end
     win:status(('%s: %d strands, %d segments, grown in %.2f s — drag to turn the head')
