@@ -84,16 +84,7 @@ fn face_labels(bytes: &[u8]) -> (Vec<u32>, Vec<Vec<String>>) {
     let mut labels: Vec<Vec<String>> = Vec::new();
     let mut label_of = Vec::new();
     let mut current: Option<u32> = None;
-    let mut logical = String::new();
-    for raw in text.lines() {
-        // tobj joins lines ending in a backslash, so do we.
-        if let Some(stripped) = raw.strip_suffix('\\') {
-            logical.push_str(stripped);
-            logical.push(' ');
-            continue;
-        }
-        logical.push_str(raw);
-        let line = std::mem::take(&mut logical);
+    for (_, line) in logical_lines(&text) {
         let mut words = line.split_whitespace();
         match words.next() {
             Some("o") => (object, current) = (words.map(String::from).collect(), None),
@@ -221,26 +212,34 @@ fn nth_line_starting_with(bytes: &[u8], word: &str, n: usize) -> Option<usize> {
         .map(|(i, _)| i + 1)
 }
 
+/// The file's logical lines, each with the number of its first physical line: tobj joins
+/// lines ending in a backslash, so both re-readers of a file do too.
+fn logical_lines(text: &str) -> impl Iterator<Item = (usize, String)> + '_ {
+    let mut raw = text.lines().enumerate();
+    std::iter::from_fn(move || {
+        let (first, l) = raw.next()?;
+        let mut line = String::new();
+        let mut l = l;
+        while let Some(stripped) = l.strip_suffix('\\') {
+            line.push_str(stripped);
+            line.push(' ');
+            match raw.next() {
+                Some((_, next)) => l = next,
+                // A backslash on the last line continues nothing: that line is dropped.
+                None => return None,
+            }
+        }
+        line.push_str(l);
+        Some((first + 1, line))
+    })
+}
+
 /// Finds the first line that makes tobj fail, re-reading the file the way tobj does.
 fn locate_error(bytes: &[u8], err: &tobj::LoadError) -> (usize, String) {
     let text = String::from_utf8_lossy(bytes);
     let (mut nv, mut nt, mut nn) = (0usize, 0usize, 0usize);
     let mut last = 1;
-    let mut logical = String::new();
-    let mut start_line = 0;
-    for (i, raw) in text.lines().enumerate() {
-        // tobj joins lines ending in a backslash, so do we.
-        if logical.is_empty() {
-            start_line = i + 1;
-        }
-        if let Some(stripped) = raw.strip_suffix('\\') {
-            logical.push_str(stripped);
-            logical.push(' ');
-            continue;
-        }
-        logical.push_str(raw);
-        let line = std::mem::take(&mut logical);
-        let line_no = start_line;
+    for (line_no, line) in logical_lines(&text) {
         last = line_no;
         let mut words = line.split_whitespace();
         let Some(tag) = words.next() else { continue };
@@ -323,6 +322,12 @@ fn check_face_vertex(token: &str, nv: usize, nt: usize, nn: usize) -> std::resul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn logical_lines_join_backslashes_and_keep_the_first_line_number() {
+        let lines: Vec<(usize, String)> = logical_lines("v 1 \\\n2 3\nf 1 2 3\n\ng a\\").collect();
+        assert_eq!(lines, vec![(1, "v 1  2 3".to_string()), (3, "f 1 2 3".to_string()), (4, String::new())]);
+    }
 
     fn parse(s: &str) -> Result<TriangleMesh> {
         parse_obj(Path::new("t.obj"), s.as_bytes())
