@@ -364,7 +364,7 @@ fn run_in(opts: &PbrOptions, scratch: &Path) -> Result<(), String> {
     scenes.push(bob_scene(&opts.bundle, scratch)?);
 
     println!(
-        "pbr: grsh's path tracer and Mitsuba {MITSUBA_VERSION} (llvm_ad_rgb) on the same scene files, each a whole process (start to EXR written), best of {} (load average {}, {} threads)",
+        "pbr: grsh's path tracer (hair_frame = 'mitsuba', Mitsuba's fibre frame) and Mitsuba {MITSUBA_VERSION} (llvm_ad_rgb) on the same scene files, each a whole process (start to EXR written), best of {} (load average {}, {} threads)",
         opts.runs.max(1),
         crate::bench::load_average(),
         rayon::current_num_threads()
@@ -385,7 +385,7 @@ fn run_in(opts: &PbrOptions, scratch: &Path) -> Result<(), String> {
         let depth = d["integrator"]["max_depth"].as_u64().unwrap_or(0);
         let ours_exr = scratch.join(format!("{}-grsh.exr", sc.name));
         let script = scratch.join(format!("{}.lua", sc.name));
-        std::fs::write(&script, reference::lua_script(&sc.json, &ours_exr, spp, 1)?)
+        std::fs::write(&script, reference::lua_script(&sc.json, &ours_exr, spp, 1, "mitsuba")?)
             .map_err(|e| format!("{}: {e}", script.display()))?;
         let ours = best_of(opts.runs, || measure(Command::new(&exe).arg("--quiet").arg(&script), "grsh", scratch))?;
         let theirs_exr = scratch.join(format!("{}-mitsuba.exr", sc.name));

@@ -215,7 +215,9 @@ pub fn default_dir() -> Option<PathBuf> {
 /// `curves` and `sphere` shapes it knows `mesh`: an OBJ `file` (relative to the scene's
 /// folder), a `transform` (a list of `["translate", [x, y, z]]`, `["rotate", "x"|"y"|"z",
 /// degrees]` and `["scale", [x, y, z]]`, outermost first) and a diffuse `bsdf`.
-pub fn lua_script(scene_json: &Path, out: &Path, spp: u32, seed: u64) -> Result<String, String> {
+/// `hair_frame` is the path renderer's option of that name: `"mitsuba"` reproduces the
+/// frame Mitsuba 3.9 shaded the references with, `"fibre"` is grsh's own.
+pub fn lua_script(scene_json: &Path, out: &Path, spp: u32, seed: u64, hair_frame: &str) -> Result<String, String> {
     let text = std::fs::read_to_string(scene_json).map_err(|e| format!("cannot read {}: {e}", scene_json.display()))?;
     let d: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", scene_json.display()))?;
     let dir = scene_json.parent().unwrap_or(Path::new("."));
@@ -307,7 +309,7 @@ pub fn lua_script(scene_json: &Path, out: &Path, spp: u32, seed: u64) -> Result<
     };
     let integrator = &d["integrator"];
     s += &format!(
-        "gr.render(root, {}, {}, {}, {}, {}, {}, {}, {ambient}, {{{}}},\n  {{renderer = 'path', samples = {spp}, seed = {seed}, max_depth = {}, rr_depth = {}}})\n",
+        "gr.render(root, {}, {}, {}, {}, {}, {}, {}, {ambient}, {{{}}},\n  {{renderer = 'path', samples = {spp}, seed = {seed}, max_depth = {}, rr_depth = {}, hair_frame = {hair_frame:?}}})\n",
         q(out),
         number(film, "width").map_err(fail)?,
         number(film, "height").map_err(fail)?,

@@ -288,3 +288,10 @@ fn script_arguments_reach_the_script() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.trim(), "args.lua\tone\t--two\t2\tone\t--two");
 }
+
+#[test]
+fn an_unknown_hair_frame_lists_the_known_ones() {
+    let line = "gr.render(root, 'x.png', 8, 8, {0, 0, 5}, {0, 0, -1}, {0, 1, 0}, 50, {0.1, 0.1, 0.1}, {light}, \
+                {renderer = 'path', hair_frame = 'pbrt'})";
+    check(line, &["`hair_frame` must be one of \"fibre\", \"mitsuba\", got \"pbrt\""]);
+}

@@ -29,18 +29,23 @@ fn floor_64(dir: &Path) -> f64 {
     m["64spp_vs_reference"]["all"]["rel_mae"].as_f64().unwrap()
 }
 
-/// `bias` is the most a channel's mean may be off, relative.
-fn check_scene(name: &str, margin: f64, bias: f64) {
+/// `bias` is the most a channel's mean may be off, relative; `hair_frame` is the path
+/// renderer's option of that name.
+fn check_scene(name: &str, hair_frame: &str, margin: f64, bias: f64) {
     let dir = hair_pbr().join(name);
-    let scratch = Scratch::new(&format!("pbr-{name}"));
-    let script = reference::lua_script(&dir.join("scene.json"), &scratch.path().join("out.exr"), 64, 1).unwrap();
+    let scratch = Scratch::new(&format!("pbr-{name}-{hair_frame}"));
+    let script =
+        reference::lua_script(&dir.join("scene.json"), &scratch.path().join("out.exr"), 64, 1, hair_frame).unwrap();
     scratch.write("scene.lua", &script);
     run_ok(scratch.path(), &["--quiet", "scene.lua"]);
     let ours = Image::read(&scratch.path().join("out.exr")).unwrap();
     let theirs = Image::read(&dir.join("reference.exr")).unwrap();
     let m = reference::compare(&ours, &theirs).unwrap();
     let floor = floor_64(&dir);
-    eprintln!("{name}: rel_mae {:.4} (64-spp floor {floor:.4}), rel_bias {:?}", m.rel_mae[3], m.rel_bias);
+    eprintln!(
+        "{name}, hair_frame {hair_frame}: rel_mae {:.4} (64-spp floor {floor:.4}), rel_bias {:?}",
+        m.rel_mae[3], m.rel_bias
+    );
     assert!(
         m.rel_mae[3] <= floor * (1.0 + margin) + 0.002,
         "{name}: rel_mae {} against a floor of {floor}",
@@ -57,7 +62,8 @@ fn check_scene(name: &str, margin: f64, bias: f64) {
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
 fn ball_matches_mitsuba() {
-    check_scene("ball", 0.1, 0.02);
+    check_scene("ball", "mitsuba", 0.1, 0.02);
+    check_scene("ball", "fibre", 0.1, 0.02);
 }
 
 #[test]
@@ -66,9 +72,13 @@ fn ball_matches_mitsuba() {
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
 fn swatch_matches_mitsuba() {
-    // The swatch's red channel is 2.5 % bright or dark at 64 spp here (Mitsuba at 64 spp:
-    // 0.3 %), so its bound is 3 % until that bias is found; the goal is 2 %.
-    check_scene("swatch", 0.1, 0.03);
+    // With Mitsuba's frame the means agree within 0.2 % (Mitsuba against itself at 64 spp:
+    // 0.1 %). grsh's own frame keeps the cuticle tilt the same way round on both sides of
+    // a fibre, where Mitsuba 3.9 flips it on the side facing -z; light that crosses the
+    // lock then comes out 2.5 % less red (measured; blue and green within 0.6 %), so that
+    // frame is held to 3 %.
+    check_scene("swatch", "mitsuba", 0.1, 0.02);
+    check_scene("swatch", "fibre", 0.1, 0.03);
 }
 
 fn render_with_threads(threads: usize, sc: &reference::ReferenceScene) -> Image {

@@ -26,7 +26,8 @@
 //! - **Curves** are one-sided (the accelerator culls fibre insides, as Mitsuba does), so a
 //!   path that enters a fibre leaves through it. A hit's offset across the fibre, `h`, and
 //!   the fibre frame come from the hit point, the segment's axis and its tangent (root to
-//!   tip).
+//!   tip). The `hair_frame` option `mitsuba` builds the frame from the normal alone instead,
+//!   as Mitsuba 3.9's `linearcurve` does, to compare with its images (see [`HairFrame`]).
 //!
 //! # Determinism and progress
 //!
@@ -85,6 +86,11 @@ impl Default for PathTracer {
                     "rr_depth",
                     ParamValue::Count(5),
                     "vertices after which Russian roulette may end a path (unbiased)",
+                ),
+                ParamSpec::optional(
+                    "hair_frame",
+                    ParamValue::Text("fibre".into()),
+                    "how a fibre hit's BSDF frame is oriented: \"fibre\" (along the fibre, cuticle scales towards the tip on every side) or \"mitsuba\" (Mitsuba 3.9's linearcurve frame, built from the normal alone, for comparing with its renders)",
                 ),
             ],
         }
@@ -308,6 +314,43 @@ struct Scene<'a> {
     ambient: Vec3,
     max_depth: u32,
     rr_depth: u32,
+    hair_frame: HairFrame,
+}
+
+/// How the BSDF frame of a fibre hit is oriented (the renderer's `hair_frame`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum HairFrame {
+    /// Along the fibre, from tip to root, the same on every side of it: the physical choice,
+    /// since cuticle scales point the same way all round a hair.
+    Fibre,
+    /// Mitsuba 3.9's: its `linearcurve` leaves `dp_du` zero, so the shading frame comes from
+    /// the normal alone (Duff et al. 2017's orthonormal basis) and the BSDF's longitudinal
+    /// axis is that basis' second vector. For fibres along y that is ±y, its sign following
+    /// the normal's z: the tilt flips between a fibre's two sides, and fibres across y get an
+    /// axis that is not theirs. Only for comparing with Mitsuba's images.
+    Mitsuba,
+}
+
+impl HairFrame {
+    const NAMES: [&'static str; 2] = ["fibre", "mitsuba"];
+
+    fn from_name(name: &str) -> Option<HairFrame> {
+        match name {
+            "fibre" => Some(HairFrame::Fibre),
+            "mitsuba" => Some(HairFrame::Mitsuba),
+            _ => None,
+        }
+    }
+}
+
+/// Mitsuba's `coordinate_system(n)` (Duff et al. 2017, "Building an orthonormal basis,
+/// revisited"): the second vector `t` of the basis (s, t, n); `s = t × n`.
+#[inline]
+fn duff_t(n: Vec3) -> Vec3 {
+    let sign = if n.z.is_sign_negative() { -1.0 } else { 1.0 };
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    Vec3::new(b, sign + n.y * n.y * a, -n.y)
 }
 
 /// The power heuristic (β = 2).
@@ -374,11 +417,16 @@ impl Scene<'_> {
                 let t = ((p - a).dot(axis) / len2).clamp(0.0, 1.0);
                 let n = (p - (a + axis * t)).normalize_or_zero();
                 let n = if n == Vec3::ZERO { -ray.direction.normalize() } else { n };
-                // The BSDF's frame runs from tip to root here: that is the orientation
-                // in which its cuticle tilt matches Mitsuba 3's renders of the same
-                // strands (measured on the swatch reference at max_depth 2: rel_bias
-                // 0.3 % this way, 31 % the other).
-                let tangent = -axis / len2.sqrt();
+                // With `fibre` the BSDF's frame runs from tip to root: in that orientation
+                // its tilt shifts R towards the root, as cuticle scales do, and it is the
+                // one Mitsuba 3.9's frame takes on the side of a hanging fibre that faces
+                // +z (the swatch reference at max_depth 2: 0.4 % apart this way, 30 % the
+                // other). Mitsuba flips it on the far side (see `HairFrame::Mitsuba`),
+                // which is why light that crosses the swatch comes out 2 % redder there.
+                let tangent = match self.hair_frame {
+                    HairFrame::Fibre => -axis / len2.sqrt(),
+                    HairFrame::Mitsuba => duff_t(n),
+                };
                 let d = ray.direction.normalize();
                 let frame = hair_frame(tangent, n);
                 let mut bsdf = HairBsdf::new(&h.model, offset_h(d, tangent, n));
@@ -504,6 +552,13 @@ impl Renderer for PathTracer {
         let mut image = Image::try_new(job.width, job.height)?;
         let max_depth = u32::try_from(ctx.params.count("max_depth")?).unwrap_or(u32::MAX);
         let rr_depth = u32::try_from(ctx.params.count("rr_depth")?).unwrap_or(u32::MAX);
+        let frame_name = ctx.params.text("hair_frame")?;
+        let hair_frame = HairFrame::from_name(frame_name).ok_or_else(|| {
+            EngineError::Param(format!(
+                "`hair_frame` must be one of {}, got {frame_name:?}",
+                HairFrame::NAMES.map(|n| format!("\"{n}\"")).join(", ")
+            ))
+        })?;
 
         let build_start = Instant::now();
         let geometry = SceneGeometry::from_flat(job.scene)?;
@@ -517,7 +572,8 @@ impl Renderer for PathTracer {
         };
         let instances = shading(job, &geometry);
         let build_seconds = build_start.elapsed().as_secs_f64();
-        let scene = Scene { trace, instances, lights: job.lights, ambient: job.ambient, max_depth, rr_depth };
+        let scene =
+            Scene { trace, instances, lights: job.lights, ambient: job.ambient, max_depth, rr_depth, hair_frame };
 
         let trace_start = Instant::now();
         ctx.accelerator.prepare_thread();
