@@ -62,17 +62,7 @@ pub fn load(dir: &Path) -> Result<ReferenceScene, String> {
     let text = std::fs::read_to_string(&json_path).map_err(|e| format!("cannot read {}: {e}", json_path.display()))?;
     let d: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json_path.display()))?;
     let fail = |m: String| format!("{}: {m}", json_path.display());
-    let film = &d["film"];
-    let (width, height) = (number(film, "width").map_err(fail)? as u32, number(film, "height").map_err(fail)? as u32);
-    let cam = &d["camera"];
-    let eye = vec3(&cam["eye"], "camera.eye").map_err(fail)?;
-    let target = vec3(&cam["target"], "camera.target").map_err(fail)?;
-    let camera = Camera {
-        eye,
-        view: target - eye,
-        up: vec3(&cam["up"], "camera.up").map_err(fail)?,
-        fov_y_degrees: number(cam, "fov_deg").map_err(fail)?,
-    };
+    let (camera, width, height) = camera_and_film(&d).map_err(fail)?;
     let mut lights = Vec::new();
     for l in d["lights"].as_array().into_iter().flatten() {
         lights.push(PointLight {
@@ -328,16 +318,16 @@ pub fn lua_script(scene_json: &Path, out: &Path, spp: u32, seed: u64, hair_frame
 pub fn camera_of(scene_json: &Path) -> Result<(Camera, u32, u32), String> {
     let text = std::fs::read_to_string(scene_json).map_err(|e| format!("cannot read {}: {e}", scene_json.display()))?;
     let d: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", scene_json.display()))?;
-    let fail = |m: String| format!("{}: {m}", scene_json.display());
+    camera_and_film(&d).map_err(|m| format!("{}: {m}", scene_json.display()))
+}
+
+/// A scene description's camera and film size.
+fn camera_and_film(d: &Value) -> Result<(Camera, u32, u32), String> {
     let cam = &d["camera"];
-    let eye = vec3(&cam["eye"], "camera.eye").map_err(fail)?;
-    let target = vec3(&cam["target"], "camera.target").map_err(fail)?;
-    let camera = Camera {
-        eye,
-        view: target - eye,
-        up: vec3(&cam["up"], "camera.up").map_err(fail)?,
-        fov_y_degrees: number(cam, "fov_deg").map_err(fail)?,
-    };
+    let eye = vec3(&cam["eye"], "camera.eye")?;
+    let target = vec3(&cam["target"], "camera.target")?;
+    let camera =
+        Camera { eye, view: target - eye, up: vec3(&cam["up"], "camera.up")?, fov_y_degrees: number(cam, "fov_deg")? };
     let film = &d["film"];
-    Ok((camera, number(film, "width").map_err(fail)? as u32, number(film, "height").map_err(fail)? as u32))
+    Ok((camera, number(film, "width")? as u32, number(film, "height")? as u32))
 }

@@ -81,23 +81,26 @@ fn swatch_matches_mitsuba() {
     check_scene("swatch", "fibre", 0.1, 0.03);
 }
 
-fn render_with_threads(threads: usize, sc: &reference::ReferenceScene) -> Image {
+/// The reference scene at 64², 4 spp, with `seed`, on the current rayon pool.
+fn render_64(sc: &reference::ReferenceScene, seed: f64) -> Image {
     let registry = grsh::default_registry().unwrap();
-    let settings = sc.settings.clone().with("samples", ParamValue::Number(4.0)).with("seed", ParamValue::Number(7.0));
+    let settings = sc.settings.clone().with("samples", ParamValue::Number(4.0)).with("seed", ParamValue::Number(seed));
     let plan = FramePlan::resolve(&registry, &settings).unwrap();
+    let req = FrameRequest {
+        scene: &sc.scene,
+        camera: sc.camera,
+        width: 64,
+        height: 64,
+        ambient: sc.ambient,
+        lights: &sc.lights,
+        window: None,
+    };
+    render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image
+}
+
+fn render_with_threads(threads: usize, sc: &reference::ReferenceScene) -> Image {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    pool.install(|| {
-        let req = FrameRequest {
-            scene: &sc.scene,
-            camera: sc.camera,
-            width: 64,
-            height: 64,
-            ambient: sc.ambient,
-            lights: &sc.lights,
-            window: None,
-        };
-        render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image
-    })
+    pool.install(|| render_64(sc, 7.0))
 }
 
 #[test]
@@ -116,21 +119,6 @@ fn same_seed_same_pixels_on_any_number_of_threads() {
         .all(|(p, q)| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits)));
     assert!(a.colour.iter().any(|c| c.max_element() > 0.0));
     // Another seed gives another picture.
-    let registry = grsh::default_registry().unwrap();
-    let plan = FramePlan::resolve(
-        &registry,
-        &sc.settings.clone().with("samples", ParamValue::Number(4.0)).with("seed", ParamValue::Number(8.0)),
-    )
-    .unwrap();
-    let req = FrameRequest {
-        scene: &sc.scene,
-        camera: sc.camera,
-        width: 64,
-        height: 64,
-        ambient: sc.ambient,
-        lights: &sc.lights,
-        window: None,
-    };
-    let c = render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image;
+    let c = render_64(&sc, 8.0);
     assert!(a.colour != c.colour);
 }
