@@ -15,7 +15,16 @@
 -- progress and a Cancel button in the status line. File → Save image… writes what the
 -- window shows; Style picks a hairstyle (long, wavy, curly, bob, ponytail, crop, grown
 -- from the head mesh with the groom modifiers: examples/lib/face_scene.lua); Parameters →
--- Colour… and Length… recolour and regrow it. With no display (or --headless) the script renders each style instead.
+-- Colour… recolours it (the strands and the hair's fibre material, so every mode shows the
+-- colour picked) and Length… regrows it at a multiple of the style's own length.
+--
+-- The window remembers the mode the user chose (the preview, Hair Lighting, Ray Trace or
+-- Path Trace): a new style, length or colour is rendered again in that mode, with the status
+-- line saying what it is rendering and, once it is on screen, what it shows. While the user
+-- drags the colour picker the flat preview follows the colour (a slow render per step would
+-- only be cancelled by the next); the mode's render starts once, when the user lets go.
+-- Dragging the head turns it in the preview and, when the drag ends, renders the mode again.
+-- With no display (or --headless) the script renders each style instead.
 --
 -- A styles file is a Lua chunk given the style table and the list of names:
 --   local styles, names = ...
@@ -86,6 +95,7 @@ local state = {
   style = face.style_names[1],
   colour = {face.colour[1], face.colour[2], face.colour[3]},
   length_scale = 1.0,
+  mode = 'preview',  -- the mode the user chose last: a key of `modes` below
   hair = nil,     -- the grown style's nodes: its hair, then its other parts
   root = nil,     -- the scene below the camera
   turn = nil,     -- the arcball's node in it
@@ -101,8 +111,71 @@ local function frame(mode, density, extra)
   return gr.frame(state.root, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, lights, options)
 end
 
+-- Every picture the script asks for goes through here, numbered, so that a callback of an
+-- older request (one finishing just as a newer was asked for) leaves the status line alone.
+local shows = 0
+local function show(f, on_done)
+  shows = shows + 1
+  local n = shows
+  win:show(f, on_done and function(image) if n == shows then on_done(image) end end)
+end
+
 local function show_preview(density)
-  win:show(frame('preview', density or 1))
+  show(frame('preview', density or 1))
+end
+
+-- The modes the buttons choose: the status line's words and the frame. The preview is the
+-- flat, fast one the window starts in.
+local modes = {
+  preview = {label = 'preview'},
+  hair = {label = 'hair lighting', frame = function() return frame('hair') end},
+  raytrace = {label = 'ray tracing', frame = function() return frame('raytrace') end},
+  -- The physically based picture: the path tracer refines it pass by pass on screen
+  -- (1, 2, 4, ... samples per pixel up to 64) until it is done or Cancel stops it.
+  path = {label = 'path tracing', frame = function()
+    return frame('raytrace', nil, {renderer = 'path', samples = 64, max_depth = 8})
+  end},
+}
+
+local function hex(c)
+  local function byte(x) return math.floor(math.max(0, math.min(1, x)) * 255 + 0.5) end
+  return ('#%02x%02x%02x'):format(byte(c[1]), byte(c[2]), byte(c[3]))
+end
+
+-- What the hair on screen is, for the status line once a render is done: the status then
+-- describes the picture shown, never an older one.
+local function describe()
+  return ('%s, colour %s, %.2f× length'):format(state.shown_style or state.style, hex(state.colour), state.length_scale)
+end
+
+-- Renders the current hair in the mode the user chose. `note` (what just changed) leads the
+-- status line. The preview is shown at once; another mode's status says it is rendering
+-- and, when its picture is on screen, the window's "<mode> done in N s" followed by what the
+-- picture shows. A newer show() replaces this one: the render thread cancels a running
+-- lit or ray-traced frame for any newer request, so renders never queue up.
+local function show_mode(note)
+  local m = modes[state.mode]
+  if not m.frame then
+    win:status(('%s — drag to turn the head'):format(note or describe()))
+    show_preview(1)
+    return
+  end
+  win:status(('%s — %s…'):format(note or describe(), m.label))
+  show(m.frame(), function() win:status(('%s — %s'):format(win:status(), describe())) end)
+end
+
+-- The hair's fibre material (what the path tracer shades with, and what a fibre shader
+-- reads) and, for a picked colour, the strands' own colour (what the preview and the hair
+-- lighting draw), so every mode shows the colour picked. Freshly grown hair keeps the
+-- per-strand colour variation its style gave it: its material takes the strands' colour.
+local function colour_hair(nodes, picked)
+  local material = gr.hair_material{colour = picked or 'strand'}
+  for _, node in ipairs(nodes) do
+    if node:name() ~= 'tie' then
+      if picked then node:set_colour(picked) end
+      node:set_material(material)
+    end
+  end
 end
 
 -- Grows the current style at the current length and colour; on failure keeps the old hair
@@ -118,6 +191,7 @@ local function regrow(what)
       state.style = state.shown_style
       return
     end
+    colour_hair(nodes)
     state.hair = nodes
     state.shown_style = state.style
     state.root, state.turn = face.scene(nodes)
@@ -131,9 +205,7 @@ local function regrow(what)
         seconds = seconds + st.seconds + st.modifier_seconds
       end
     end
-    win:status(('%s: %d strands, %d segments, grown in %.2f s — drag to turn the head')
-               :format(what, strands, segments, seconds))
-    show_preview(1)
+    show_mode(('%s: %d strands, %d segments, grown in %.2f s'):format(what, strands, segments, seconds))
   end)
 end
 
@@ -159,46 +231,52 @@ win:menu('Style', style_items)
 
 win:menu('Parameters', {
   {'Colour…', function()
-    win:colour_dialog{title = 'Hair colour', colour = state.colour, on_change = function(r, g, b)
-      state.colour = {r, g, b}
-      if state.hair then
-        for _, node in ipairs(state.hair) do
-          if node:name() ~= 'tie' then node:set_colour(state.colour) end
-        end
+    win:colour_dialog{title = 'Hair colour', colour = state.colour,
+      -- Every step of a drag over the picker: recolour and show the fast preview.
+      on_change = function(r, g, b)
+        state.colour = {r, g, b}
+        if not state.hair then return end
+        colour_hair(state.hair, state.colour)
         show_preview(1)
-      end
-    end}
+        if modes[state.mode].frame then
+          win:status(('colour %s — preview; %s when you let go'):format(hex(state.colour), modes[state.mode].label))
+        else
+          win:status(('colour %s — drag to turn the head'):format(hex(state.colour)))
+        end
+      end,
+      -- The colour settled (the user let go of the picker): render the mode once.
+      on_release = function()
+        if state.hair and modes[state.mode].frame then show_mode('colour ' .. hex(state.colour)) end
+      end}
   end},
   {'Length…', function()
-    win:slider_dialog{title = 'Hair length', sliders = {{'length', 0.3, 2.0, state.length_scale}},
+    -- The slider multiplies each style's own lengths; it is not a length in scene units.
+    win:slider_dialog{title = 'Hair length multiplier',
+                      sliders = {{'× style length', 0.3, 2.0, state.length_scale}},
                       on_change = function(v)
-                        state.length_scale = v.length
-                        regrow(('%s at %.2f× length'):format(state.style, v.length))
+                        state.length_scale = v['× style length']
+                        regrow(('%s at %.2f× length'):format(state.style, state.length_scale))
                       end}
   end},
 })
 
-win:button('Hair Lighting', function()
-  win:status('hair lighting…')
-  win:show(frame('hair'))
-end)
-win:button('Ray Trace', function()
-  win:status('ray tracing…')
-  win:show(frame('raytrace'))
-end)
-
--- The physically based picture: the path tracer refines it pass by pass on screen
--- (1, 2, 4, ... samples per pixel up to 64) until it is done or Cancel stops it.
-win:button('Path Trace', function()
-  win:status('path tracing…')
-  win:show(frame('raytrace', nil, {renderer = 'path', samples = 64, max_depth = 8}))
-end)
+-- Each button chooses its mode (kept for the next recolour, regrowth or drag) and renders it.
+for _, b in ipairs{{'Hair Lighting', 'hair'}, {'Ray Trace', 'raytrace'}, {'Path Trace', 'path'}} do
+  win:button(b[1], function()
+    state.mode = b[2]
+    show_mode()
+  end)
+end
 
 win:on_drag(function(dx, dy, x, y, w, h)
   ball:drag(x - dx, y - dy, x, y, w, h)
   show_preview(face.INTERACTIVE_DENSITY)
+  if modes[state.mode].frame then
+    win:status(('turning the head — %s when you let go'):format(modes[state.mode].label))
+  end
 end)
-win:on_drag_end(function() show_preview(1) end)
+-- The drag turned the head in the preview; back to the mode the user was in.
+win:on_drag_end(function() show_mode() end)
 
 regrow(state.style)
 -- DISPLAY may name a server that is not there (an ssh session without X forwarding):

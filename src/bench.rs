@@ -22,6 +22,8 @@ use std::time::Instant;
 use grsh_engine::Registry;
 use grsh_gr::{RenderRecord, Session, SessionOptions};
 
+use crate::icosphere::{icosahedron, icosphere, unit as normalise};
+
 /// Which measurements to make.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Suite {
@@ -229,55 +231,6 @@ impl Drop for Bundle {
     }
 }
 
-/// The icosahedron's 12 vertices (unit circumradius) and 20 faces, counter-clockwise from
-/// outside.
-fn icosahedron() -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let raw = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ];
-    let v = raw.iter().map(|p| normalise(*p)).collect();
-    let f = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    (v, f)
-}
-
-fn normalise(p: [f64; 3]) -> [f64; 3] {
-    let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-    [p[0] / l, p[1] / l, p[2] / l]
-}
-
 fn obj_text(v: &[[f64; 3]], f: &[[usize; 3]]) -> String {
     let mut s = String::new();
     for p in v {
@@ -308,24 +261,7 @@ fn spiky_obj() -> String {
 
 /// The icosahedron subdivided twice onto the unit sphere: 320 triangles.
 fn geodesic_obj() -> String {
-    let (mut v, mut f) = icosahedron();
-    for _ in 0..2 {
-        let mut mid = std::collections::HashMap::new();
-        let mut next = Vec::with_capacity(f.len() * 4);
-        for t in &f {
-            let mut m = [0usize; 3];
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                let key = (a.min(b), a.max(b));
-                m[k] = *mid.entry(key).or_insert_with(|| {
-                    v.push(normalise([v[a][0] + v[b][0], v[a][1] + v[b][1], v[a][2] + v[b][2]]));
-                    v.len() - 1
-                });
-            }
-            next.extend([[t[0], m[0], m[2]], [t[1], m[1], m[0]], [t[2], m[2], m[1]], [m[0], m[1], m[2]]]);
-        }
-        f = next;
-    }
+    let (v, f) = icosphere(2);
     obj_text(&v, &f)
 }
 
@@ -387,7 +323,11 @@ fn frame(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessi
     let script = work.join("frame.lua");
     std::fs::write(&script, FRAME.replace("HEAD", &head.display().to_string())).map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    println!("\nthe standard hair frame (512², 1 light, 6 x 512² deep opacity maps), best and median of {runs} runs (load average {})", load_average());
+    println!(
+        "\nthe standard hair frame (512², 1 light, {}), best and median of {runs} runs (load average {})",
+        frame_shadows(&registry, &base),
+        load_average()
+    );
     println!("head mesh: built into grsh (examples/assets/head/head.obj), written to {}", head.display());
     let result = (|| -> Result<(), String> {
         let mut wall = Vec::new();
@@ -432,6 +372,27 @@ fn frame(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessi
     })();
     let _ = std::fs::remove_dir_all(&work);
     result
+}
+
+/// The standard frame's hair shadows as `gr.render` will make them under the command
+/// line's settings (`--set shadows=...`, `--set resolution=...`, `--shadow-resolution`):
+/// the frame benchmark's title says what it measured, not what the defaults are.
+fn frame_shadows(registry: &Registry, base: &SessionOptions) -> String {
+    let plan = match grsh_gr::frame_plan(registry, grsh_gr::FrameMode::RayTrace, &Default::default(), base) {
+        Ok(plan) => plan,
+        Err(e) => return format!("shadows unknown: {e}"),
+    };
+    let Some((provider, params)) = &plan.shadows else { return "no hair shadows".into() };
+    let name = provider.name();
+    let mut what = match params.count("resolution") {
+        // Both providers render six 90° faces per light.
+        Ok(r) => format!("{name} shadows, 6 × {r}² maps"),
+        Err(_) => format!("{name} shadows"),
+    };
+    if let Ok(layers) = params.count("layers") {
+        what.push_str(&format!(" of {layers} layers"));
+    }
+    what
 }
 
 /// The standard groom, as a script: `FORCE` is replaced by the force parameter and

@@ -8,6 +8,7 @@ mod bench;
 mod bench_cluster;
 mod bench_pbr;
 mod frames;
+pub mod icosphere;
 mod interrupt;
 mod merge;
 pub mod reference;

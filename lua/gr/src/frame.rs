@@ -76,8 +76,8 @@ impl FrameMode {
 /// line's settings. The command line's choices apply in full to ray-traced frames; a
 /// preview keeps its preset and takes only the command-line keys its stages declare, so
 /// `--renderer path --set max_depth=8` does not turn the window's interaction frames into
-/// path-traced ones.
-pub(crate) fn plan(
+/// path-traced ones. (`grsh bench frame` asks it what `gr.render` will use, for its title.)
+pub fn plan(
     registry: &Registry,
     mode: FrameMode,
     options: &FrameSettings,

@@ -26,6 +26,6 @@ mod session;
 
 pub use animation::{expand_frame_pattern, FrameInfo};
 pub use era::{Era, EraSetting};
-pub use frame::{Frame, FrameMode, LuaFrame, LuaImage, Rendered};
+pub use frame::{plan as frame_plan, Frame, FrameMode, LuaFrame, LuaImage, Rendered};
 pub use gr::{frame_write_options, image_options, inputs, DEFAULT_PREVIEW_DENSITY};
 pub use session::{RenderRecord, RunOutcome, ScriptError, Session, SessionOptions};

@@ -232,7 +232,10 @@ impl<'w> App<'w> {
                 if self.layout.is_some() {
                     eprintln!("event cancelled {id}");
                 }
-                if job.mode != FrameMode::Preview {
+                // A job that a newer request replaced leaves the status line to that
+                // request's callback (which has already said what it is doing): only a job
+                // stopped by the user's Cancel, with nothing after it, says "cancelled".
+                if job.mode != FrameMode::Preview && id == self.next_id {
                     self.win.0.borrow_mut().status = format!("{} cancelled", job.mode.label());
                 }
             }

@@ -25,7 +25,7 @@
 //! win:show(function(w, h) return image end)   -- called on the UI thread when the size changes
 //! win:on_drag(function(dx, dy, x, y, w, h) end); win:on_drag_end(function() end)
 //! win:later(function() end)     -- once the next frame is on screen
-//! win:colour_dialog{...}; win:slider_dialog{...}; win:prompt{...}
+//! win:colour_dialog{...}; win:slider_dialog{...}; win:prompt{...}   -- colour: on_change, on_release
 //! win:save('out.png'); win:image(); win:quit(); win:run()
 //! local ball = ui.arcball{ view = {0, 0, -1}, up = {0, 1, 0} }  -- ball:drag, ball:rotation
 //! ui.has_display(); ui.image(w, h, function(x, y) return r, g, b end)
@@ -48,7 +48,8 @@
 //! area's size with a [`grsh_engine::Progress`] that counts work, answers Cancel, and wakes the
 //! loop through an `EventLoopProxy` at most ten times a second; the finished image comes back
 //! as a user event. One request waits at a time (a newer one replaces it); a running preview is
-//! left to finish, a running hair-lighting or ray-traced frame is cancelled by any newer request.
+//! left to finish, a running hair-lighting or ray-traced frame is cancelled by any newer request
+//! (the status line then stays the newer request's: only the user's Cancel says "cancelled").
 //! Results older than the image on screen are dropped, so frames never go back in time. The
 //! render thread keeps its GL context and the preview's uploads for the process, so turning a
 //! scene re-renders without recompiling or re-uploading anything.
@@ -121,7 +122,16 @@ pub struct Slider {
 }
 
 pub enum DialogKind {
-    Colour(egui::ecolor::Hsva),
+    /// A colour picker. `reported` is the colour `on_change` last had (or the one the dialog
+    /// opened with); `on_release`, when given, is called once the user lets go of the
+    /// picker after changing it (or closes the dialog), with the colour then.
+    Colour {
+        hsva: egui::ecolor::Hsva,
+        reported: [f32; 3],
+        on_release: Option<Callback>,
+        /// Changed since `on_release` last ran.
+        unsettled: bool,
+    },
     Sliders(Vec<Slider>),
     /// A line of text and a button that calls `on_change` with it and closes the dialog.
     Prompt {

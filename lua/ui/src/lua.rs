@@ -128,7 +128,14 @@ impl UserData for UiWindow {
                 None => [1.0, 1.0, 1.0],
             };
             let f: Function = spec.get("on_change")?;
-            open_dialog(this, title, DialogKind::Colour(egui::ecolor::Hsva::from_rgb(rgb)), lua_callback(lua, f));
+            let on_release = spec.get::<Option<Function>>("on_release")?.map(|f| lua_callback(lua, f));
+            let kind = DialogKind::Colour {
+                hsva: egui::ecolor::Hsva::from_rgb(rgb),
+                reported: rgb,
+                on_release,
+                unsettled: false,
+            };
+            open_dialog(this, title, kind, lua_callback(lua, f));
             Ok(())
         });
         methods.add_method("slider_dialog", |lua, this, spec: Table| {

@@ -134,6 +134,15 @@ fn dialogs(ui: &mut egui::Ui, m: &mut Model, out: &mut Interaction) {
             out.rects.push((format!("dialog {}", d.title), w.response.rect));
         }
         d.open = open && !close;
+        if !d.open {
+            // Closed while the pointer still held a change (the close button needs a click,
+            // so this is rare): the last colour still settles.
+            if let DialogKind::Colour { reported, on_release: Some(f), unsettled, .. } = &mut d.kind {
+                if std::mem::take(unsettled) {
+                    out.pending.push((f.clone(), Arg::Colour(*reported)));
+                }
+            }
+        }
     }
 }
 
@@ -141,7 +150,7 @@ fn dialogs(ui: &mut egui::Ui, m: &mut Model, out: &mut Interaction) {
 fn dialog_contents(ui: &mut egui::Ui, d: &mut Dialog, close: &mut bool, out: &mut Interaction) {
     let cb = d.on_change.clone();
     match &mut d.kind {
-        DialogKind::Colour(hsva) => {
+        DialogKind::Colour { hsva, reported, on_release, unsettled } => {
             let r = ui.scope(|ui| {
                 ui.spacing_mut().slider_width = 200.0;
                 egui::widgets::color_picker::color_picker_hsva_2d(ui, hsva, egui::widgets::color_picker::Alpha::Opaque)
@@ -154,8 +163,22 @@ fn dialog_contents(ui: &mut egui::Ui, d: &mut Dialog, close: &mut bool, out: &mu
                 egui::Rect::from_min_max(egui::pos2(p.min.x, p.max.y - bar), egui::pos2(p.min.x + 200.0, p.max.y));
             out.rects.push((format!("picker {}", d.title), p));
             out.rects.push((format!("hue {}", d.title), hue));
-            if r.inner {
-                out.pending.push((cb, Arg::Colour(hsva.to_rgb())));
+            // egui's picker says "changed" on its first frame: its HSV → gamma HSV → HSV round
+            // trip is not exact. Only a colour that really moved is a change (1e-4 is far below
+            // an 8-bit step), so opening the dialog starts nothing.
+            let rgb = hsva.to_rgb();
+            if r.inner && rgb.iter().zip(reported.iter()).any(|(a, b)| (a - b).abs() > 1e-4) {
+                *reported = rgb;
+                *unsettled = true;
+                out.pending.push((cb, Arg::Colour(rgb)));
+            }
+            // Settled: the user let go of the picker (a drag over it holds a button down).
+            // A slow re-render waits for this rather than starting on every step of a drag.
+            if *unsettled && !ui.input(|i| i.pointer.any_down()) {
+                *unsettled = false;
+                if let Some(f) = on_release {
+                    out.pending.push((f.clone(), Arg::Colour(*reported)));
+                }
             }
         }
         DialogKind::Sliders(sliders) => {
