@@ -193,8 +193,7 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
 
     // Hair Lighting renders the hair lit and shadowed: the image changes.
     app.click(&x, "button", "Hair Lighting");
-    let lit_status =
-        wait_for("the hair lighting", 60, || app.status().filter(|t| t.starts_with("hair lighting done")));
+    let lit_status = wait_for("the hair lighting", 60, || app.status().filter(|t| t.starts_with("hair lighting done")));
     let lit = settled(&x, &app, &scene);
     keep("3-lit", &scene, &lit);
     let changed = differing(&cropped, &lit, 24);
@@ -232,7 +231,11 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     let dialog = app.rect("dialog", "Hair colour").unwrap();
     let opened = settled(&x, &app, &scene);
     // Opening the picker changes nothing: it must not start a render of the same colour.
-    assert!(shown_since(&app, before_colour).is_empty(), "opening the colour dialog showed {:?}", shown_since(&app, before_colour));
+    assert!(
+        shown_since(&app, before_colour).is_empty(),
+        "opening the colour dialog showed {:?}",
+        shown_since(&app, before_colour)
+    );
     // Drag along the hue bar from half its width to 2/3 (blue), in steps, as a person picks
     // a colour: each step recolours the preview; Hair Lighting follows once, on release.
     let from = mark(&app);
@@ -253,7 +256,10 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
         "picking a colour showed {shown:?}: previews while dragging, then one Hair Lighting picture"
     );
     let cancelled = cancelled_since(&app, from);
-    assert_eq!(cancelled, 0, "picking a colour cancelled {cancelled} renders: a slow render started before the colour settled");
+    assert_eq!(
+        cancelled, 0,
+        "picking a colour cancelled {cancelled} renders: a slow render started before the colour settled"
+    );
     let hex = |t: &str| t.find("colour #").map(|i| t[i..i + 14].to_string());
     assert!(
         hex(&lit_status).is_some() && hex(&recoloured_status).is_some() && hex(&recoloured_status) != hex(&lit_status),
@@ -285,7 +291,8 @@ fn the_face_demo_turns_restyles_lights_saves_recolours_and_quits() {
     // A drag over the head (beside the dialogs) turns it in the preview; when it ends the
     // window goes back to Hair Lighting.
     let (dx, dy) = (scene.x + scene.w / 4, scene.y + scene.h / 2);
-    let inside = |d: (i32, i32, i32, i32), x: i32, y: i32| (d.0..d.0 + d.2).contains(&x) && (d.1..d.1 + d.3).contains(&y);
+    let inside =
+        |d: (i32, i32, i32, i32), x: i32, y: i32| (d.0..d.0 + d.2).contains(&x) && (d.1..d.1 + d.3).contains(&y);
     for d in [dialog, lengths] {
         assert!(!inside(d, dx, dy) && !inside(d, dx + 60, dy), "the drag would cross a dialog at {d:?}");
     }

@@ -313,9 +313,14 @@ impl<'w> App<'w> {
         }
     }
 
-    /// `GRSH_UI_LAYOUT`: prints each widget's rectangle in physical pixels when it changed.
+    /// `GRSH_UI_LAYOUT`: prints each widget's rectangle in physical pixels when it changed,
+    /// or when the widget is back after a frame without it. Forgetting what this frame did
+    /// not show matters for the status text, whose label is its text: a status that comes
+    /// back word for word after another (two renders "done in 1.52 s") is printed again, so
+    /// the last status line printed is always the one on screen.
     fn print_layout(&mut self, rects: Vec<(String, egui::Rect)>, ppp: f32) {
         let Some(seen) = self.layout.as_mut() else { return };
+        let before = std::mem::take(seen);
         for (name, r) in rects {
             let px = [
                 (r.min.x * ppp).round() as i32,
@@ -323,11 +328,11 @@ impl<'w> App<'w> {
                 (r.width() * ppp).round() as i32,
                 (r.height() * ppp).round() as i32,
             ];
-            if seen.get(&name) != Some(&px) {
+            if before.get(&name) != Some(&px) {
                 let (kind, label) = name.split_once(' ').unwrap_or((&name, ""));
                 eprintln!("layout {kind} {} {} {} {} {label}", px[0], px[1], px[2], px[3]);
-                seen.insert(name, px);
             }
+            seen.insert(name, px);
         }
     }
 
