@@ -33,7 +33,8 @@ pub enum Suite {
     /// field and with a constant force.
     Hair,
     /// The standard hair frame: the standard groom on the CC0 head at 512², one light,
-    /// full hair lighting, 6 × 512² deep opacity maps, the ray-traced head, the GL blend pass.
+    /// full hair lighting, hair shadows (6 × 512² deep opacity maps unless `--set` chooses
+    /// others: the title says which), the ray-traced head, the GL blend pass.
     Frame,
     /// The face demo's frames (examples/face.lua, the seed's long hair, `seed_long`, so
     /// that the figures compare with earlier ones, at its window's scene size):
@@ -336,6 +337,7 @@ fn frame(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessi
             let status = Command::new(&exe)
                 .current_dir(&work)
                 .arg("--quiet")
+                .args(setting_args(&base))
                 .arg(&script)
                 .status()
                 .map_err(|e| format!("cannot run {}: {e}", exe.display()))?;
@@ -372,6 +374,33 @@ fn frame(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessi
     })();
     let _ = std::fs::remove_dir_all(&work);
     result
+}
+
+/// The command line's frame settings again, as flags for a child `grsh`: the whole-process
+/// figure is then measured with the same stages as the in-process one (and the title).
+fn setting_args(base: &SessionOptions) -> Vec<String> {
+    use grsh_engine::ParamValue;
+    let mut out = Vec::new();
+    for (k, v) in &base.settings.entries {
+        let v = match v {
+            ParamValue::Number(x) => x.to_string(),
+            ParamValue::Count(n) => n.to_string(),
+            ParamValue::Bool(b) => b.to_string(),
+            ParamValue::Text(t) => t.clone(),
+            ParamValue::Vector(p) => format!("{},{},{}", p.x, p.y, p.z),
+            // Not something the command line can say.
+            ParamValue::Planes(_) => continue,
+        };
+        out.extend(["--set".to_string(), format!("{k}={v}")]);
+    }
+    // The lenient settings come from two flags only (see `main_with`).
+    if let Some(ParamValue::Number(n)) = base.soft_settings.get("resolution") {
+        out.extend(["--shadow-resolution".to_string(), n.to_string()]);
+    }
+    if base.soft_settings.get("density").is_some() {
+        out.extend(["--hair".to_string(), "quick".to_string()]);
+    }
+    out
 }
 
 /// The standard frame's hair shadows as `gr.render` will make them under the command
