@@ -327,13 +327,15 @@ pub fn default_registry() -> grsh_engine::Result<Registry> {
     r.add(grsh_path::PathPlugin)?;
     r.set_default_accelerator("embree");
     r.set_default_strand_shader("seed");
+    // The composited presets shade hair with the GPU fibre model; the ray tracer alone
+    // keeps the seed's.
     let preset = |name: &str, summary: &str, renderer: &str, shadows: Option<&str>, compositor: Option<&str>| {
         grsh_engine::Preset {
             name: name.into(),
             summary: summary.into(),
             renderer: renderer.into(),
             shadows: shadows.map(Into::into),
-            strand_shader: Some("seed".into()),
+            strand_shader: Some(if compositor.is_some() { "fibre" } else { "seed" }.into()),
             compositor: compositor.map(Into::into),
         }
     };

@@ -124,3 +124,68 @@ fn same_seed_same_pixels_on_any_number_of_threads() {
     let c = render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image;
     assert!(a.colour != c.colour);
 }
+
+/// The interactive pipeline (`hybrid`: ray-traced surfaces, the hair's shadow cube, hair
+/// composited by the GL pass) on a reference scene with strand shader `shader`, and its
+/// `rel_mae` against Mitsuba. The sphere's albedo becomes the A4 renderer's `kd` divided
+/// by π (A4 shading has no 1/π: its `kd` is a Lambertian albedo over π), so that both
+/// hair models are compared over the same, correct surface.
+fn interactive_rel_mae(name: &str, shader: &str) -> f64 {
+    let dir = hair_pbr().join(name);
+    let mut sc = reference::load(&dir).unwrap();
+    for inst in &mut sc.scene.instances {
+        if let Some(m) = &mut inst.material {
+            if m.hair.is_none() {
+                m.kd /= std::f32::consts::PI;
+            }
+        }
+    }
+    let registry = grsh::default_registry().unwrap();
+    let settings = grsh_engine::FrameSettings::new()
+        .with("renderer", ParamValue::Text("hybrid".into()))
+        .with("strand_shader", ParamValue::Text(shader.into()));
+    let plan = FramePlan::resolve(&registry, &settings).unwrap();
+    let req = FrameRequest {
+        scene: &sc.scene,
+        camera: sc.camera,
+        width: sc.width,
+        height: sc.height,
+        ambient: sc.ambient,
+        lights: &sc.lights,
+        window: None,
+    };
+    let ours = render_frame(&plan, &req, &grsh_engine::progress::NoProgress).unwrap().image;
+    if let Ok(keep) = std::env::var("GRSH_KEEP_PBR_RENDERS") {
+        let path = Path::new(&keep).join(format!("{name}-{shader}.png"));
+        let options = grsh_engine::image::WriteOptions { transfer: grsh_engine::Transfer::Srgb, ..Default::default() };
+        ours.write(&path, &options).unwrap();
+    }
+    let theirs = Image::read(&dir.join("reference.exr")).unwrap();
+    reference::compare(&ours, &theirs).unwrap().rel_mae[3]
+}
+
+fn fibre_is_closer_than_seed(name: &str) {
+    let seed = interactive_rel_mae(name, "seed");
+    let fibre = interactive_rel_mae(name, "fibre");
+    eprintln!("{name}, interactive pipeline against Mitsuba: rel_mae seed {seed:.4}, fibre {fibre:.4}");
+    assert!(fibre * 2.0 <= seed, "{name}: fibre {fibre} is not 2x closer than seed {seed}");
+    assert!(fibre < 0.25, "{name}: fibre rel_mae {fibre}");
+}
+
+#[test]
+#[cfg_attr(
+    not(has_hair_pbr),
+    ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
+)]
+fn interactive_ball_is_closer_to_mitsuba_with_fibre_than_seed() {
+    fibre_is_closer_than_seed("ball");
+}
+
+#[test]
+#[cfg_attr(
+    not(has_hair_pbr),
+    ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
+)]
+fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
+    fibre_is_closer_than_seed("swatch");
+}

@@ -14,6 +14,7 @@
 pub mod budget;
 pub mod camera;
 pub mod error;
+pub mod fibre;
 pub mod geometry;
 pub mod image;
 pub mod lighting;
@@ -50,6 +51,7 @@ pub use traits::{
     RenderStats, Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory, StrandCompositor, StrandPoint,
     StrandShader, TraceableScene,
 };
+pub use traits::{transmittance_byte, GpuStrandShading, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
 pub use traits::{PerStrand, StrandModifier, StrandRoots};
 
 /// Re-exported so that plugins use the same vector types as the engine.

@@ -70,6 +70,35 @@ impl HairMaterial {
         eumelanin * Vec3::new(0.419, 0.697, 1.37) + pheomelanin * Vec3::new(0.187, 0.4, 1.05)
     }
 
+    /// The absorption per unit fibre radius that makes a mass of hair roughly the colour
+    /// `rgb` under azimuthal roughness `b` (Chiang et al. 2016's fit, pbrt's
+    /// `HairBxDF::SigmaAFromReflectance`): `σa = (ln c / (5.969 − 0.215 b + 2.532 b² −
+    /// 10.73 b³ + 5.574 b⁴ + 0.245 b⁵))²`. Channels are clamped to [1e-4, 1] so black stays
+    /// finite (a value that is not finite counts as white); the caller clamps `b`.
+    pub fn colour_sigma_a(rgb: Vec3, b: f32) -> Vec3 {
+        let denominator = 5.969 + b * (-0.215 + b * (2.532 + b * (-10.73 + b * (5.574 + b * 0.245))));
+        let channel = |c: f32| {
+            let c = if c.is_finite() { c.clamp(1.0e-4, 1.0) } else { 1.0 };
+            let root = c.ln() / denominator;
+            root * root
+        };
+        Vec3::new(channel(rgb.x), channel(rgb.y), channel(rgb.z))
+    }
+
+    /// This fibre's absorption per unit radius, for a strand of colour `strand`: the
+    /// one function the path tracer and the interactive `fibre` shader both use.
+    /// Negative or NaN concentrations count as 0.
+    pub fn sigma_a(&self, strand: Vec3) -> Vec3 {
+        let b = if self.azimuthal_roughness.is_finite() { self.azimuthal_roughness.clamp(0.01, 1.0) } else { 0.3 };
+        match self.pigment {
+            Pigment::Melanin { eumelanin, pheomelanin } => {
+                HairMaterial::melanin_sigma_a(eumelanin.max(0.0), pheomelanin.max(0.0))
+            }
+            Pigment::Colour(c) => HairMaterial::colour_sigma_a(c, b),
+            Pigment::StrandColour => HairMaterial::colour_sigma_a(strand, b),
+        }
+    }
+
     /// A colour that roughly shows this fibre in models with no absorption (the seed's
     /// shader, the GL passes): the single-scattering albedo of a straight pass through
     /// the fibre, `exp(−2σ_a)`.

@@ -34,10 +34,11 @@ use crate::plugin::{Preset, Registry};
 use crate::progress::Progress;
 use crate::scene::{FlatInstance, FlatScene};
 use crate::tiles::PixelRect;
+use crate::fibre::FibreParams;
 use crate::traits::{
-    Accelerator, CompositeJob, LightSample, LitStrands, Ray, RenderContext, RenderJob, RenderOptions, RenderStats,
+    transmittance_byte, Accelerator, CompositeJob, GpuStrandShading, LightSample, LitStrands, Ray, RenderContext, RenderJob, RenderOptions, RenderStats,
     Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory, StrandCompositor, StrandPoint, StrandShader,
-    TraceableScene,
+    TraceableScene, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS,
 };
 
 /// The keys that choose stages rather than set parameters.
@@ -146,7 +147,12 @@ pub struct FramePlan {
     pub strand_shader: Arc<dyn StrandShader>,
     pub compositor: Option<(Arc<dyn StrandCompositor>, StageParams)>,
     pub options: RenderOptions,
+    /// How the image is written. Under `transfer = 'auto'` this is what the renderer's
+    /// pixels ask for; a frame that draws hair with a radiance strand shader is written
+    /// as [`Rendered::output`] says.
     pub output: OutputSettings,
+    /// Whether `transfer` was left to `'auto'`.
+    pub transfer_auto: bool,
 }
 
 impl std::fmt::Debug for FramePlan {
@@ -234,6 +240,7 @@ impl FramePlan {
         if !(density > 0.0 && density <= 1.0) {
             return Err(EngineError::Param(format!("`density` must be in (0, 1], got {density}")));
         }
+        let transfer_auto = frame.text("transfer")? == "auto";
         let transfer = match frame.text("transfer")? {
             "linear" => Transfer::Linear,
             "srgb" => Transfer::Srgb,
@@ -270,6 +277,7 @@ impl FramePlan {
             compositor,
             options,
             output,
+            transfer_auto,
         })
     }
 
@@ -345,6 +353,9 @@ pub struct Rendered {
     pub stats: RenderStats,
     /// Seconds per stage (shadows, ray tracing, hair lighting, sort, draw, ...).
     pub stages: Vec<(&'static str, f64)>,
+    /// How this image is to be written: the plan's, except that under `transfer =
+    /// 'auto'` hair drawn by a radiance strand shader (`fibre`) makes it sRGB.
+    pub output: OutputSettings,
 }
 
 /// Hair instances of a flattened scene, with their curves, and everything else.
@@ -382,20 +393,24 @@ pub fn strand_ray_offset(p: Vec3, radius: f32) -> f32 {
     1e-4 * (1.0 + p.abs().max_element()) + 2.5 * radius
 }
 
-/// The light that reaches strand point `p` from each light: shadowed by every shadow
-/// provider (hair) and, when `shadows_on`, by a shadow ray against `occluders` starting
-/// `offset` away from `p`. Each traced shadow ray adds one to `shadow_rays`. This is the
-/// one place strand points find their lights, for joints and for curve hits alike.
-pub fn strand_lights<'a>(
-    lights: &'a [PointLight],
-    p: Vec3,
-    offset: f32,
-    shadows_on: bool,
-    occluders: Option<&'a dyn TraceableScene>,
-    providers: &'a [Arc<dyn ShadowProvider>],
-    shadow_rays: &'a mut u64,
-) -> impl Iterator<Item = LightSample> + 'a {
-    lights.iter().enumerate().filter_map(move |(li, light)| {
+/// Where strand points find their lights: shadowed by every shadow provider (hair) and,
+/// when `shadows_on`, by a shadow ray against `occluders` starting `offset` away from the
+/// point. The hair's transmittance is raised to at least `min_transmittance` (the strand
+/// shader's [`StrandShader::min_transmittance`]). Each traced shadow ray adds one to
+/// `shadow_rays`.
+#[derive(Clone, Copy)]
+pub struct StrandLighting<'a> {
+    pub lights: &'a [PointLight],
+    pub shadows_on: bool,
+    pub occluders: Option<&'a dyn TraceableScene>,
+    pub providers: &'a [Arc<dyn ShadowProvider>],
+    pub min_transmittance: f32,
+}
+
+impl StrandLighting<'_> {
+    /// The light `li` sends to point `p`, or `None` where none arrives.
+    pub fn light(&self, li: usize, p: Vec3, offset: f32, shadow_rays: &mut u64) -> Option<LightSample> {
+        let light = &self.lights[li];
         let to_light = light.position.as_vec3() - p;
         let d = to_light.length();
         if d <= offset {
@@ -403,21 +418,33 @@ pub fn strand_lights<'a>(
         }
         let l = to_light / d;
         let colour = light.colour * light.attenuation(d);
-        if !shadows_on {
-            return Some(LightSample { direction: l, colour });
+        if !self.shadows_on {
+            return Some(LightSample { direction: l, colour, transmittance: 1.0 });
         }
-        let v: f32 = providers.iter().map(|s| s.visibility(li, p)).product();
+        let v: f32 = self.providers.iter().map(|s| s.visibility(li, p)).product::<f32>().max(self.min_transmittance);
         if v <= 0.0 {
             return None;
         }
-        if let Some(scene) = occluders {
+        if let Some(scene) = self.occluders {
             *shadow_rays += 1;
             if scene.occluded(&Ray { origin: p + l * offset, direction: l }, 0.0, d - 2.0 * offset) {
                 return None;
             }
         }
-        Some(LightSample { direction: l, colour: colour * v })
-    })
+        Some(LightSample { direction: l, colour: colour * v, transmittance: v })
+    }
+}
+
+/// The light that reaches strand point `p` from each light ([`StrandLighting::light`]).
+/// This is the one place strand points find their lights, for joints and for curve hits
+/// alike.
+pub fn strand_lights<'a>(
+    lighting: StrandLighting<'a>,
+    p: Vec3,
+    offset: f32,
+    shadow_rays: &'a mut u64,
+) -> impl Iterator<Item = LightSample> + 'a {
+    (0..lighting.lights.len()).filter_map(move |li| lighting.light(li, p, offset, shadow_rays))
 }
 
 /// Renders one frame (or the window of it that `req` names) the way `plan` says.
@@ -472,7 +499,12 @@ fn render_whole_frame(
         progress,
     };
     let out = plan.renderer.render(&job, &ctx)?;
-    Ok(Rendered { image: out.image, stats: out.stats, stages: vec![("render", out.stats.trace_seconds)] })
+    Ok(Rendered {
+        image: out.image,
+        stats: out.stats,
+        stages: vec![("render", out.stats.trace_seconds)],
+        output: plan.output,
+    })
 }
 
 fn composited(
@@ -521,10 +553,28 @@ fn composited(
     let traced = plan.renderer.render(&surface_job, &ctx)?;
     stages.push(("surfaces", start.elapsed().as_secs_f64()));
 
-    // 4. Every kept joint, lit.
+    // 4. Every kept joint, lit on the CPU, or (when the compositor runs the shader's GPU
+    // model) given the visibility of each light for the GPU to shade with.
     let start = Instant::now();
-    let strands = light_joints(plan, job, parts, surfaces.as_deref(), &providers, shadows_on);
-    stages.push(("hair lighting", start.elapsed().as_secs_f64()));
+    let lighting = StrandLighting {
+        lights: job.lights,
+        shadows_on,
+        occluders: surfaces.as_deref(),
+        providers: &providers,
+        min_transmittance: plan.strand_shader.min_transmittance(),
+    };
+    let strands = match gpu_model(plan.strand_shader.as_ref(), compositor, job.lights.len()) {
+        Some(model) => {
+            let s = joint_visibility(plan, job, parts, lighting, model)?;
+            stages.push(("hair visibility", start.elapsed().as_secs_f64()));
+            s
+        }
+        None => {
+            let s = light_joints(plan, job, parts, lighting);
+            stages.push(("hair lighting", start.elapsed().as_secs_f64()));
+            s
+        }
+    };
 
     // 5. The strands over the image.
     let blend = parts.hair.iter().any(|(c, _)| c.strand_colours.iter().any(|rgba| rgba[3] < 1.0));
@@ -538,18 +588,16 @@ fn composited(
     stages.extend(out.timings.iter().copied());
     let mut stats = traced.stats;
     stats.build_seconds += build_seconds;
-    Ok(Rendered { image: out.image, stats, stages })
+    // The hair's colours are radiance: the whole frame is written as such.
+    let mut output = plan.output;
+    if plan.transfer_auto && plan.strand_shader.pixel_meaning() == crate::traits::PixelMeaning::Radiance {
+        output.transfer = Transfer::Srgb;
+    }
+    Ok(Rendered { image: out.image, stats, stages, output })
 }
 
 /// World-space strands with a shaded colour at every point; every ⌈1/density⌉-th strand.
-fn light_joints(
-    plan: &FramePlan,
-    job: &RenderJob<'_>,
-    parts: &HairParts,
-    occluders: Option<&dyn TraceableScene>,
-    providers: &[Arc<dyn ShadowProvider>],
-    shadows_on: bool,
-) -> LitStrands {
+fn light_joints(plan: &FramePlan, job: &RenderJob<'_>, parts: &HairParts, lighting: StrandLighting<'_>) -> LitStrands {
     let eye = job.camera.eye.as_vec3();
     let step = (1.0 / job.options.hair_density.clamp(1e-6, 1.0)).round().max(1.0) as usize;
     let shader = plan.strand_shader.as_ref();
@@ -560,7 +608,7 @@ fn light_joints(
         let m = inst.world_from_object.as_mat4();
         let radius_scale = Mat3::from_mat4(m).determinant().abs().cbrt();
         let material = inst.material;
-        let shaded: Vec<(Vec<Vec3>, Vec<[f32; 4]>)> = (0..curves.strand_count())
+        let shaded: Vec<(Vec<Vec3>, Vec<[f32; 4]>, Vec<f32>)> = (0..curves.strand_count())
             .into_par_iter()
             .step_by(step)
             .map_init(
@@ -570,6 +618,7 @@ fn light_joints(
                     let colour = Vec3::new(rgba[0], rgba[1], rgba[2]);
                     let strand = curves.strand(s);
                     let pts: Vec<Vec3> = strand.iter().map(|&(p, _)| m.transform_point3(p)).collect();
+                    let radii: Vec<f32> = strand.iter().map(|&(_, r)| r * radius_scale).collect();
                     let colours = (0..pts.len())
                         .map(|j| {
                             if !lit {
@@ -597,21 +646,107 @@ fn light_joints(
                             };
                             let offset = strand_ray_offset(p, strand[j].1 * radius_scale);
                             let mut rays = 0;
-                            let mut lights =
-                                strand_lights(job.lights, p, offset, shadows_on, occluders, providers, &mut rays);
+                            let mut lights = strand_lights(lighting, p, offset, &mut rays);
                             let c = shader.shade(&point, job.ambient, &mut lights);
                             [c.x, c.y, c.z, rgba[3]]
                         })
                         .collect();
-                    (pts, colours)
+                    (pts, colours, radii)
                 },
             )
             .collect();
-        for (pts, colours) in shaded {
+        for (pts, colours, radii) in shaded {
             out.strand_starts.push(out.points.len() as u32);
             out.points.extend(pts);
             out.colours.extend(colours);
+            out.radii.extend(radii);
         }
     }
     out
+}
+
+/// The GPU model the compositor runs for `shader`, when it runs it and the frame fits its
+/// limits ([`MAX_GPU_LIGHTS`]).
+fn gpu_model<'s>(shader: &'s dyn StrandShader, compositor: &dyn StrandCompositor, lights: usize) -> Option<&'s str> {
+    shader.gpu_model().filter(|m| compositor.gpu_models().contains(m) && lights <= MAX_GPU_LIGHTS)
+}
+
+/// World-space strands with what the GPU shades them from, every ⌈1/density⌉-th strand:
+/// per point the radius, the fibre's absorption (in `colours`) and material, and each
+/// light's visibility. [`StrandShader::shade`] is not called.
+fn joint_visibility(
+    plan: &FramePlan,
+    job: &RenderJob<'_>,
+    parts: &HairParts,
+    lighting: StrandLighting<'_>,
+    model: &str,
+) -> Result<LitStrands> {
+    let step = (1.0 / job.options.hair_density.clamp(1e-6, 1.0)).round().max(1.0) as usize;
+    let accelerator = plan.accelerator.as_ref();
+    let mut gpu = GpuStrandShading {
+        model: model.to_string(),
+        eye: job.camera.eye.as_vec3(),
+        ambient: job.ambient,
+        lights: job.lights.to_vec(),
+        ..GpuStrandShading::default()
+    };
+    let mut out = LitStrands::default();
+    for (curves, inst) in &parts.hair {
+        let m = inst.world_from_object.as_mat4();
+        let radius_scale = Mat3::from_mat4(m).determinant().abs().cbrt();
+        let hair = inst.material.and_then(|m| m.hair);
+        let base = FibreParams::new(hair.as_ref(), Vec3::ONE);
+        let index = match gpu.materials.iter().position(|p| *p == base) {
+            Some(i) => i,
+            None => {
+                if gpu.materials.len() == MAX_GPU_MATERIALS {
+                    return Err(EngineError::InvalidScene(format!(
+                        "more than {MAX_GPU_MATERIALS} hair materials in one frame for GPU strand shading"
+                    )));
+                }
+                gpu.materials.push(base);
+                gpu.materials.len() - 1
+            }
+        } as u32;
+        type Strand = (Vec<Vec3>, Vec<[f32; 4]>, Vec<f32>, Vec<[u8; 4]>);
+        let done: Vec<Strand> = (0..curves.strand_count())
+            .into_par_iter()
+            .step_by(step)
+            .map_init(
+                || accelerator.prepare_thread(),
+                |_, s| {
+                    let rgba = curves.strand_colours.get(s).copied().unwrap_or([1.0; 4]);
+                    let sigma = FibreParams::new(hair.as_ref(), Vec3::new(rgba[0], rgba[1], rgba[2])).sigma_a;
+                    let strand = curves.strand(s);
+                    let pts: Vec<Vec3> = strand.iter().map(|&(p, _)| m.transform_point3(p)).collect();
+                    let radii: Vec<f32> = strand.iter().map(|&(_, r)| r * radius_scale).collect();
+                    let mut rays = 0;
+                    let vis = pts
+                        .iter()
+                        .zip(&radii)
+                        .map(|(&p, &r)| {
+                            let offset = strand_ray_offset(p, r);
+                            let mut t = [0u8; 4];
+                            for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {
+                                *b = lighting.light(li, p, offset, &mut rays).map_or(0, |l| transmittance_byte(l.transmittance));
+                            }
+                            t
+                        })
+                        .collect();
+                    (pts, vec![[sigma.x, sigma.y, sigma.z, rgba[3]]; strand.len()], radii, vis)
+                },
+            )
+            .collect();
+        for (pts, colours, radii, vis) in done {
+            out.strand_starts.push(out.points.len() as u32);
+            let n = pts.len();
+            gpu.point_material.extend((0..n).map(|j| if j + 1 == n { index | 1 << 31 } else { index }));
+            out.points.extend(pts);
+            out.colours.extend(colours);
+            out.radii.extend(radii);
+            gpu.transmittance.extend(vis);
+        }
+    }
+    out.gpu = Some(gpu);
+    Ok(out)
 }

@@ -186,6 +186,49 @@ pub struct StrandPoint {
 pub struct LightSample {
     pub direction: Vec3,
     pub colour: Vec3,
+    /// The part of `colour`'s shadowing that the hair in front gave (the shadow
+    /// providers' product, 1 where there are none, at least the shader's
+    /// [`StrandShader::min_transmittance`]): a model with multiple scattering reads the
+    /// number of strands towards the light from it, and `colour / transmittance` is the
+    /// light before the hair's shadow.
+    pub transmittance: f32,
+}
+
+/// The most lights a compositor shades on the GPU; a frame with more is shaded per joint
+/// on the CPU with the same shader's [`StrandShader::shade`].
+pub const MAX_GPU_LIGHTS: usize = 4;
+
+/// The most distinct fibre materials a compositor shades on the GPU in one frame.
+pub const MAX_GPU_MATERIALS: usize = 16;
+
+/// What a compositor needs to shade strands on the GPU with the model
+/// [`StrandShader::gpu_model`] names: the frame's lights and eye, the fibres' materials,
+/// and per point which material and how much of each light's visibility (computed on the
+/// CPU: that is visibility, not shading). [`LitStrands::colours`] then hold each point's
+/// absorption `σa` (per unit radius) in RGB and its alpha, not a lit colour.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GpuStrandShading {
+    /// The model's name, e.g. `"fibre"`.
+    pub model: String,
+    pub eye: Vec3,
+    pub ambient: Vec3,
+    /// At most [`MAX_GPU_LIGHTS`].
+    pub lights: Vec<PointLight>,
+    /// At most [`MAX_GPU_MATERIALS`]; their `sigma_a` is unused (it is per point).
+    pub materials: Vec<crate::fibre::FibreParams>,
+    /// Per point: the index into `materials` in the low 16 bits, and bit 31 set on the
+    /// last point of a strand (whose tangent looks back).
+    pub point_material: Vec<u32>,
+    /// Per point, one byte per light: 0 where no light arrives (a surface is in the way),
+    /// otherwise `1 + round(254 T)` with `T` the hair transmittance
+    /// ([`LightSample::transmittance`]).
+    pub transmittance: Vec<[u8; 4]>,
+}
+
+/// The byte [`GpuStrandShading::transmittance`] holds for a light that arrives with hair
+/// transmittance `t`.
+pub fn transmittance_byte(t: f32) -> u8 {
+    1 + (254.0 * t.clamp(0.0, 1.0)).round() as u8
 }
 
 /// How a strand point is lit: the seed's hair lighting model is one implementation. The
@@ -201,6 +244,24 @@ pub trait StrandShader: Send + Sync {
     fn uses_lights(&self) -> bool {
         true
     }
+    /// The name of the GPU model a compositor runs instead of calling
+    /// [`StrandShader::shade`] per joint ([`StrandCompositor::gpu_models`] lists those a
+    /// compositor knows); `None` (the default) shades every joint on the CPU.
+    fn gpu_model(&self) -> Option<&str> {
+        None
+    }
+    /// The least hair transmittance the shader is given for a light
+    /// ([`LightSample::transmittance`]): 0 (the default) leaves out lights the hair hides
+    /// completely; a model with multiple scattering lights points behind any number of
+    /// strands.
+    fn min_transmittance(&self) -> f32 {
+        0.0
+    }
+    /// What the colours it gives mean: radiance makes a frame that draws hair with it
+    /// write sRGB-encoded files under `transfer = 'auto'`.
+    fn pixel_meaning(&self) -> PixelMeaning {
+        PixelMeaning::Display
+    }
     /// The colour of `point` under `ambient` and the lights that reach it.
     fn shade(&self, point: &StrandPoint, ambient: Vec3, lights: &mut dyn Iterator<Item = LightSample>) -> Vec3;
 }
@@ -215,6 +276,11 @@ pub struct LitStrands {
     pub colours: Vec<[f32; 4]>,
     /// Index into `points` where each strand starts; strand `i` ends where `i + 1` starts.
     pub strand_starts: Vec<u32>,
+    /// The fibre's radius at each point in world units, for strands drawn with their
+    /// width; empty draws 1-pixel lines (the seed's).
+    pub radii: Vec<f32>,
+    /// Set when the compositor shades on the GPU; `colours` then hold absorption.
+    pub gpu: Option<GpuStrandShading>,
 }
 
 impl LitStrands {
@@ -256,6 +322,23 @@ impl LitStrands {
     pub fn check(&self) -> std::result::Result<(), String> {
         if self.colours.len() != self.points.len() {
             return Err(format!("{} colours for {} points (one per point)", self.colours.len(), self.points.len()));
+        }
+        if !self.radii.is_empty() && self.radii.len() != self.points.len() {
+            return Err(format!("{} radii for {} points (one per point, or none)", self.radii.len(), self.points.len()));
+        }
+        if let Some(i) = self.radii.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
+            return Err(format!("radius {i} is not a finite distance: {}", self.radii[i]));
+        }
+        if let Some(g) = &self.gpu {
+            if g.point_material.len() != self.points.len() || g.transmittance.len() != self.points.len() {
+                return Err("GPU shading needs a material and a transmittance per point".into());
+            }
+            if g.lights.len() > MAX_GPU_LIGHTS || g.materials.len() > MAX_GPU_MATERIALS {
+                return Err(format!("GPU shading takes at most {MAX_GPU_LIGHTS} lights and {MAX_GPU_MATERIALS} materials"));
+            }
+            if g.point_material.iter().any(|m| (m & 0xffff) as usize >= g.materials.len()) {
+                return Err("a point names a material GPU shading was not given".into());
+            }
         }
         if self.points.len() >= u32::MAX as usize {
             return Err(format!("{} points is more than 2^32 - 1", self.points.len()));
@@ -315,6 +398,10 @@ pub trait StrandCompositor: Send + Sync {
     }
     /// The stage's own parameters (set from the options table or `--set`).
     fn params(&self) -> &[ParamSpec] {
+        &[]
+    }
+    /// The GPU strand shading models ([`StrandShader::gpu_model`]) it runs itself.
+    fn gpu_models(&self) -> &[&str] {
         &[]
     }
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput>;

@@ -128,18 +128,21 @@ pub(crate) fn window(lua: &Lua, width: u32, height: u32) -> grsh_engine::Result<
     tile_of(lua).map(|t| t.window(width, height)).transpose()
 }
 
-/// Writes what a render made: the image itself, or (with `--tile`) its tile file beside
+/// Writes what a render made, encoded as `output` says (the rendered frame's): the image itself, or (with `--tile`) its tile file beside
 /// where the image goes. Returns the file written.
+// The frame's own output settings travel beside its plan: they depend on what it drew.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn write_output(
     lua: &Lua,
     path: &Path,
     image: &Image,
     plan: &FramePlan,
+    output: &grsh_engine::OutputSettings,
     width: u32,
     height: u32,
     window: Option<PixelRect>,
 ) -> grsh_engine::Result<PathBuf> {
-    let options = crate::gr::frame_write_options(lua, &plan.output);
+    let options = crate::gr::frame_write_options(lua, output);
     let (Some(tile), Some(window)) = (tile_of(lua), window) else {
         image.write(path, &options)?;
         return Ok(path.to_path_buf());
@@ -157,7 +160,7 @@ pub(crate) fn write_output(
         tile,
         frame: frame_info(lua).number,
         samples: plan.options.samples_per_pixel,
-        output: plan.output,
+        output: *output,
         pixels: image.clone(),
     }
     .write(&file, &options.protect)?;

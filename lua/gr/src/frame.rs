@@ -187,7 +187,7 @@ impl UserData for LuaFrame {
             let progress = crate::progress::TerminalProgress::new(quiet, this.0.mode.label());
             let out =
                 this.0.render(w, h, &progress).map_err(|e| crate::args::located(lua, format!("frame:render: {e}")))?;
-            Ok(LuaImage(Arc::new(out.image), this.0.plan.output))
+            Ok(LuaImage(Arc::new(out.image), out.output))
         });
         m.add_method("mode", |_, this, ()| Ok(this.0.mode.name()));
         m.add_method("density", |_, this, ()| Ok(this.0.hair_density()));

@@ -488,6 +488,27 @@ impl<'c> Program<'c> {
         }
     }
 
+    /// A compute program.
+    pub fn compute(ctx: &'c GlContext, name: &str, source: &str) -> Result<Program<'c>> {
+        ctx.make_current()?;
+        let cs = compile(name, gl::COMPUTE_SHADER, source)?;
+        // SAFETY: the context is current; the shader name is valid.
+        unsafe {
+            let id = gl::CreateProgram();
+            gl::AttachShader(id, cs);
+            gl::LinkProgram(id);
+            gl::DeleteShader(cs);
+            let mut ok = 0;
+            gl::GetProgramiv(id, gl::LINK_STATUS, &mut ok);
+            if ok == 0 {
+                let log = info_log(id, gl::GetProgramiv, gl::GetProgramInfoLog);
+                gl::DeleteProgram(id);
+                return Err(backend_error(format!("the {name} compute program does not link: {log}")));
+            }
+            Ok(Program { ctx, id })
+        }
+    }
+
     /// The location of a uniform (`-1` when the compiler removed it, which GL ignores).
     pub fn uniform(&self, name: &str) -> i32 {
         let c = CString::new(name).expect("uniform names have no NUL");
@@ -517,7 +538,11 @@ fn compile(name: &str, kind: u32, source: &str) -> Result<u32> {
         if ok == 0 {
             let log = info_log(id, gl::GetShaderiv, gl::GetShaderInfoLog);
             gl::DeleteShader(id);
-            let stage = if kind == gl::VERTEX_SHADER { "vertex" } else { "fragment" };
+            let stage = match kind {
+                gl::VERTEX_SHADER => "vertex",
+                gl::COMPUTE_SHADER => "compute",
+                _ => "fragment",
+            };
             return Err(backend_error(format!("the {name} {stage} shader does not compile: {log}")));
         }
         Ok(id)

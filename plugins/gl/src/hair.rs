@@ -11,7 +11,7 @@
 use std::time::Instant;
 
 use grsh_engine::glam::{Mat4, Vec3};
-use grsh_engine::{Camera, Image, Result};
+use grsh_engine::{Camera, Image, Result, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
 use rayon::prelude::*;
 
 use crate::context::{backend_error, Buffers, Framebuffer, GlContext, Program, Texture};
@@ -106,6 +106,85 @@ in vec4 v_colour;
 out vec4 frag;
 void main() {
     frag = v_colour;
+}
+"#;
+
+/// Strands with width: each sorted segment is a screen-aligned ribbon expanded here from
+/// `gl_VertexID` alone (six vertices, two triangles, per segment), reading the points,
+/// colours, radii and the sorted segment list from storage buffers, so that the upload is
+/// the strands themselves plus one index per segment rather than CPU-side quads. The
+/// ribbon is the projected diameter wide, at least one pixel, plus half a pixel each side
+/// for the edge filter; a strand thinner than a pixel keeps one pixel and scales its
+/// alpha by its true width, so it covers the right fraction of the pixels it crosses.
+const RIBBON_VS: &str = r#"#version 450 core
+layout(std430, binding = 0) readonly buffer Points { float pos[]; };
+layout(std430, binding = 1) readonly buffer Colours { vec4 col[]; };
+layout(std430, binding = 2) readonly buffer Radii { float rad[]; };
+layout(std430, binding = 3) readonly buffer Order { uint seg[]; };
+uniform mat4 clip_from_world;
+uniform vec2 viewport;
+uniform float pixels_per_unit;
+uniform float opaque;
+out vec4 v_colour;
+noperspective out float v_across;
+noperspective out float v_half;
+noperspective out float v_cover;
+vec3 P(uint i) { return vec3(pos[3u * i], pos[3u * i + 1u], pos[3u * i + 2u]); }
+void main() {
+    uint s = uint(gl_VertexID) / 6u;
+    uint c = uint(gl_VertexID) % 6u;
+    // Corners (end, side): (0,-) (1,-) (1,+) | (0,-) (1,+) (0,+).
+    uint end = (c == 1u || c == 2u || c == 4u) ? 1u : 0u;
+    float side = (c == 2u || c == 4u || c == 5u) ? 1.0 : -1.0;
+    uint i0 = seg[s];
+    uint i = i0 + end;
+    vec4 a = clip_from_world * vec4(P(i0), 1.0);
+    vec4 b = clip_from_world * vec4(P(i0 + 1u), 1.0);
+    vec4 me = end == 1u ? b : a;
+    v_colour = vec4(col[i].rgb, mix(col[i].a, 1.0, opaque));
+    v_across = 0.0;
+    v_half = 0.5;
+    v_cover = 0.0;
+    // A segment reaching behind the eye is left out (the lines were clipped; hair that
+    // close to the eye is rare and would be a blur of one strand).
+    if (a.w <= 1e-6 || b.w <= 1e-6) {
+        gl_Position = vec4(0.0, 0.0, -2.0, 1.0);
+        return;
+    }
+    vec2 d = (b.xy / b.w - a.xy / a.w) * viewport;
+    float len = length(d);
+    vec2 dir = len > 1e-6 ? d / len : vec2(1.0, 0.0);
+    vec2 nrm = vec2(-dir.y, dir.x);
+    float width = 2.0 * rad[i] * pixels_per_unit / me.w;
+    float drawn = max(width, 1.0);
+    float extent = 0.5 * drawn + 0.5;
+    gl_Position = me + vec4(nrm * (side * extent) * 2.0 / viewport * me.w, 0.0, 0.0);
+    v_across = side * extent;
+    v_half = 0.5 * drawn;
+    v_cover = min(width, 1.0);
+}
+"#;
+
+/// Coverage of the pixel by the strand, from the distance to its centre line (a box
+/// filter one pixel wide), times the sub-pixel width factor. Opaque strands keep what
+/// covers at least half the pixel.
+const RIBBON_FS: &str = r#"#version 450 core
+in vec4 v_colour;
+noperspective in float v_across;
+noperspective in float v_half;
+noperspective in float v_cover;
+uniform float opaque;
+out vec4 frag;
+void main() {
+    float coverage = clamp(v_half + 0.5 - abs(v_across), 0.0, 1.0) * v_cover;
+    if (opaque > 0.5) {
+        if (coverage < 0.5) {
+            discard;
+        }
+        frag = vec4(v_colour.rgb, 1.0);
+    } else {
+        frag = vec4(v_colour.rgb, v_colour.a * coverage);
+    }
 }
 "#;
 
@@ -284,6 +363,149 @@ impl<'c> LineDrawer<'c> {
     }
 }
 
+/// Storage buffer bindings shared by the ribbon and fibre programs.
+const POINTS: usize = 0;
+const COLOURS: usize = 1;
+const RADII: usize = 2;
+const ORDER: usize = 3;
+const MATERIALS: usize = 4;
+const TRANSMITTANCE: usize = 5;
+const SHADED: usize = 6;
+
+/// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
+/// when they come with [`grsh_engine::GpuStrandShading`].
+pub(crate) struct RibbonDrawer<'c> {
+    ctx: &'c GlContext,
+    program: Program<'c>,
+    fibre: Program<'c>,
+    buffers: Buffers<'c>,
+}
+
+impl<'c> RibbonDrawer<'c> {
+    pub fn new(ctx: &'c GlContext) -> Result<RibbonDrawer<'c>> {
+        Ok(RibbonDrawer {
+            ctx,
+            program: Program::new(ctx, "hair ribbon", RIBBON_VS, RIBBON_FS)?,
+            fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
+            buffers: Buffers::new(ctx, 7)?,
+        })
+    }
+
+    fn upload<T>(&self, binding: usize, data: &[T]) {
+        // SAFETY: the caller made the context current; the slice outlives the call, which
+        // copies it; a zero-length buffer gets one byte so that binding it is valid.
+        unsafe {
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[binding]);
+            let bytes = size_of_val(data);
+            if bytes == 0 {
+                gl::BufferData(gl::SHADER_STORAGE_BUFFER, 4, std::ptr::null(), gl::STREAM_DRAW);
+            } else {
+                gl::BufferData(gl::SHADER_STORAGE_BUFFER, bytes as isize, data.as_ptr().cast(), gl::STREAM_DRAW);
+            }
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, binding as u32, self.buffers.buffers[binding]);
+        }
+    }
+
+    /// Hands the strands and the segment order to the GL.
+    pub fn upload_strands(&self, strands: &HairStrands, order: &[u32]) -> Result<()> {
+        self.ctx.make_current()?;
+        self.upload(POINTS, &strands.points);
+        self.upload(COLOURS, &strands.colours);
+        self.upload(RADII, &strands.radii);
+        self.upload(ORDER, order);
+        if let Some(g) = &strands.gpu {
+            self.upload(MATERIALS, &g.point_material);
+            self.upload(TRANSMITTANCE, &g.transmittance);
+        }
+        self.ctx.check_error("uploading hair strands")
+    }
+
+    /// Runs the fibre model once per point into the shaded colour buffer, which the
+    /// ribbons then read instead of the uploaded colours.
+    pub fn shade(&self, strands: &HairStrands) -> Result<()> {
+        let Some(g) = &strands.gpu else { return Ok(()) };
+        if g.model != crate::fibre::FIBRE_MODEL {
+            return Err(backend_error(format!("gl-hair has no GPU strand model `{}`", g.model)));
+        }
+        self.ctx.make_current()?;
+        let n = strands.points.len();
+        let p = &self.fibre;
+        let mut pos = [[0.0f32; 3]; MAX_GPU_LIGHTS];
+        let mut col = [[0.0f32; 3]; MAX_GPU_LIGHTS];
+        let mut fall = [[0.0f32; 3]; MAX_GPU_LIGHTS];
+        for (k, l) in g.lights.iter().enumerate().take(MAX_GPU_LIGHTS) {
+            pos[k] = l.position.as_vec3().to_array();
+            col[k] = l.colour.to_array();
+            fall[k] = l.falloff;
+        }
+        let mut mats = [[0.0f32; 3]; MAX_GPU_MATERIALS];
+        for (k, m) in g.materials.iter().enumerate().take(MAX_GPU_MATERIALS) {
+            mats[k] = [m.roughness, m.tilt, m.ior];
+        }
+        // SAFETY: the context is current; the arrays outlive the calls; the shaded buffer
+        // gets n vec4s before the dispatch writes them.
+        unsafe {
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED]);
+            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED as u32, self.buffers.buffers[SHADED]);
+            gl::UseProgram(p.id);
+            gl::Uniform1ui(p.uniform("point_count"), n as u32);
+            gl::Uniform3fv(p.uniform("eye"), 1, g.eye.to_array().as_ptr());
+            gl::Uniform3fv(p.uniform("ambient"), 1, g.ambient.to_array().as_ptr());
+            gl::Uniform1i(p.uniform("light_count"), g.lights.len().min(MAX_GPU_LIGHTS) as i32);
+            gl::Uniform3fv(p.uniform("light_position"), MAX_GPU_LIGHTS as i32, pos.as_ptr().cast());
+            gl::Uniform3fv(p.uniform("light_colour"), MAX_GPU_LIGHTS as i32, col.as_ptr().cast());
+            gl::Uniform3fv(p.uniform("light_falloff"), MAX_GPU_LIGHTS as i32, fall.as_ptr().cast());
+            gl::Uniform3fv(p.uniform("material"), MAX_GPU_MATERIALS as i32, mats.as_ptr().cast());
+            gl::DispatchCompute(n.div_ceil(64) as u32, 1, 1);
+            gl::MemoryBarrier(gl::SHADER_STORAGE_BARRIER_BIT);
+            gl::UseProgram(0);
+            // The ribbons read the shaded colours where they read colours.
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, COLOURS as u32, self.buffers.buffers[SHADED]);
+        }
+        self.ctx.check_error("shading hair on the GPU")
+    }
+
+    /// Draws `segments` sorted segments as ribbons.
+    pub fn draw(&self, projection: &Projection, blend: Blend, segments: usize) -> Result<()> {
+        self.ctx.make_current()?;
+        let p = &self.program;
+        let (w, h) = projection.size();
+        // SAFETY: the context is current; the storage buffers hold what the program reads
+        // (`segments` entries in the order buffer, each naming a point followed by another).
+        unsafe {
+            common_state();
+            gl::UseProgram(p.id);
+            gl::UniformMatrix4fv(p.uniform("clip_from_world"), 1, gl::FALSE, projection.clip_from_world().to_cols_array().as_ptr());
+            gl::Uniform2f(p.uniform("viewport"), w as f32, h as f32);
+            gl::Uniform1f(p.uniform("pixels_per_unit"), projection.pixels_per_unit());
+            gl::Enable(gl::DEPTH_TEST);
+            gl::DepthFunc(gl::GREATER);
+            match blend {
+                Blend::Alpha => {
+                    gl::Uniform1f(p.uniform("opaque"), 0.0);
+                    gl::DepthMask(gl::FALSE);
+                    gl::Enable(gl::BLEND);
+                    gl::BlendEquation(gl::FUNC_ADD);
+                    gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
+                }
+                Blend::Opaque => {
+                    gl::Uniform1f(p.uniform("opaque"), 1.0);
+                    gl::DepthMask(gl::TRUE);
+                    gl::Disable(gl::BLEND);
+                }
+            }
+            gl::BindVertexArray(self.buffers.vao);
+            gl::DrawArrays(gl::TRIANGLES, 0, (segments * 6) as i32);
+            gl::BindVertexArray(0);
+            gl::UseProgram(0);
+            gl::Disable(gl::BLEND);
+            gl::DepthMask(gl::TRUE);
+        }
+        self.ctx.check_error("drawing hair ribbons")
+    }
+}
+
 /// Loads a background image (colour and depth) into the bound framebuffer.
 struct BackgroundLoader<'c> {
     ctx: &'c GlContext,
@@ -440,6 +662,7 @@ pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Ve
 pub struct HairPass<'c> {
     ctx: &'c GlContext,
     lines: LineDrawer<'c>,
+    ribbons: RibbonDrawer<'c>,
     background: BackgroundLoader<'c>,
     framebuffer: Option<Framebuffer<'c>>,
     /// Blend the lines (`true`, the seed's default), or draw them opaque with depth writes
@@ -461,6 +684,7 @@ impl<'c> HairPass<'c> {
         Ok(HairPass {
             ctx,
             lines: LineDrawer::new(ctx)?,
+            ribbons: RibbonDrawer::new(ctx)?,
             background: BackgroundLoader::new(ctx)?,
             framebuffer: None,
             blend: true,
@@ -498,11 +722,17 @@ impl<'c> HairPass<'c> {
         let order = sort_segments_back_to_front(strands, &input.camera);
         timings.sort_seconds = t.elapsed().as_secs_f64();
 
-        // Upload.
+        // Upload: strands with radii are ribbons that read the points and the order
+        // directly; without, the seed's index pairs for GL_LINES.
         let t = Instant::now();
-        self.lines.upload_vertices(&strands.points, &strands.colours)?;
-        let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
-        self.lines.upload_indices(&indices)?;
+        let ribbons = !strands.radii.is_empty();
+        if ribbons {
+            self.ribbons.upload_strands(strands, &order)?;
+        } else {
+            self.lines.upload_vertices(&strands.points, &strands.colours)?;
+            let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
+            self.lines.upload_indices(&indices)?;
+        }
         timings.segments = order.len() as u64;
         if let Some(bg) = input.background {
             self.background.upload(bg, &projection)?;
@@ -518,7 +748,12 @@ impl<'c> HairPass<'c> {
             self.background.draw()?;
         }
         let blend = if self.blend { Blend::Alpha } else { Blend::Opaque };
-        self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?;
+        if ribbons {
+            self.ribbons.shade(strands)?;
+            self.ribbons.draw(&projection, blend, order.len())?;
+        } else {
+            self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?;
+        }
         self.ctx.finish()?;
         timings.draw_seconds = t.elapsed().as_secs_f64();
 

@@ -48,17 +48,20 @@
 //! ([`thread_context`]), and the preview keeps its uploads between frames.
 
 mod context;
+pub mod fibre;
 pub mod hair;
 pub mod preview;
 pub mod projection;
 
 pub use context::{thread_context, Framebuffer, GlContext, BACKEND, INSTALL_HINT};
+pub use fibre::FibreShader;
 pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings};
 pub use preview::PreviewRenderer;
 
 use grsh_engine::{CompositeJob, CompositeOutput, Plugin, Registry, Result, StrandCompositor};
 
-/// Registers [`PreviewRenderer`] (`"gl-preview"`) and [`GlCompositor`] (`"gl-hair"`).
+/// Registers [`PreviewRenderer`] (`"gl-preview"`), [`GlCompositor`] (`"gl-hair"`) and the
+/// strand shader it runs on the GPU, [`FibreShader`] (`"fibre"`).
 #[derive(Debug, Default)]
 pub struct GlPlugin;
 
@@ -68,6 +71,7 @@ impl Plugin for GlPlugin {
     }
     fn build(&self, registry: &mut Registry) -> Result<()> {
         registry.register_renderer(PreviewRenderer)?;
+        registry.register_strand_shader(FibreShader)?;
         registry.register_strand_compositor(GlCompositor)
     }
 }
@@ -84,7 +88,11 @@ impl StrandCompositor for GlCompositor {
         "gl-hair"
     }
     fn summary(&self) -> &str {
-        "the seed's pixel blending on OpenGL: lit segments sorted back to front, alpha-blended over the image, hidden by nearer surfaces"
+        "the seed's pixel blending on OpenGL: segments sorted back to front as anti-aliased ribbons as wide as the strands, alpha-blended over the image, hidden by nearer surfaces; runs the fibre shader on the GPU"
+    }
+
+    fn gpu_models(&self) -> &[&str] {
+        &[fibre::FIBRE_MODEL]
     }
 
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput> {

@@ -50,6 +50,17 @@ impl Projection {
         )
     }
 
+    /// The image size in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Pixels a length of one world unit spans at eye depth 1 (divided by the depth, the
+    /// projected size of a strand's diameter).
+    pub fn pixels_per_unit(&self) -> f32 {
+        (self.clip_from_eye().y_axis.y * 0.5 * self.height as f64) as f32
+    }
+
     /// Clip from world, computed in `f64`.
     pub fn clip_from_world_f64(&self) -> DMat4 {
         self.clip_from_eye() * self.camera.view_matrix()

@@ -75,10 +75,6 @@ const MIN_ETA: f32 = 1.0001;
 /// BSDF black, so no reference image can depend on values below this.
 pub const MIN_ROUGHNESS: f32 = 0.01;
 
-/// Absorption per unit concentration of eumelanin and pheomelanin, per unit fibre radius (d'Eon et al. 2011; the
-/// same numbers in Mitsuba's `EUMELANIN_SIGMA_A` / `PHEOMELANIN_SIGMA_A` and pbrt's `SigmaAFromConcentration`).
-const EUMELANIN_SIGMA_A: Vec3 = Vec3::new(0.419, 0.697, 1.37);
-const PHEOMELANIN_SIGMA_A: Vec3 = Vec3::new(0.187, 0.4, 1.05);
 
 /// Mitsuba's RGB luminance weights, used to pick a lobe. pbrt-v4 uses the plain channel average instead; Mitsuba's
 /// choice changes only the sampling pdf, not the expected image, but we follow it so noise behaves alike.
@@ -258,7 +254,8 @@ impl HairParams {
         tilt_degrees: f32,
         ior: f32,
     ) -> HairParams {
-        let sigma_a = EUMELANIN_SIGMA_A * eumelanin.max(0.0) + PHEOMELANIN_SIGMA_A * pheomelanin.max(0.0);
+        // The engine holds the coefficients, so the interactive `fibre` shader absorbs alike.
+        let sigma_a = grsh_engine::HairMaterial::melanin_sigma_a(eumelanin.max(0.0), pheomelanin.max(0.0));
         HairParams::from_sigma_a(sigma_a, roughness, azimuthal_roughness, tilt_degrees, ior)
     }
 
@@ -268,12 +265,7 @@ impl HairParams {
     /// clamped to [1e-4, 1] so black stays finite (NaN counts as white), and `b` is clamped like the model does.
     pub fn from_colour(rgb: Vec3, roughness: f32, azimuthal_roughness: f32, tilt_degrees: f32, ior: f32) -> HairParams {
         let b = sanitize(azimuthal_roughness, MIN_ROUGHNESS, 1.0, 0.3);
-        let denominator = 5.969 + b * (-0.215 + b * (2.532 + b * (-10.73 + b * (5.574 + b * 0.245))));
-        let channel = |c: f32| {
-            let root = sanitize(c, 1.0e-4, 1.0, 1.0).ln() / denominator;
-            root * root
-        };
-        let sigma_a = Vec3::new(channel(rgb.x), channel(rgb.y), channel(rgb.z));
+        let sigma_a = grsh_engine::HairMaterial::colour_sigma_a(rgb, b);
         HairParams::from_sigma_a(sigma_a, roughness, azimuthal_roughness, tilt_degrees, ior)
     }
 

@@ -1,0 +1,231 @@
+//! The `fibre` strand shading model: a real-time fit of the physically based hair BSDF
+//! (Chiang et al. 2016, as `plugins/path/src/hair_bsdf.rs` implements it) for the
+//! interactive pipeline, plus a simplified dual-scattering term (Zinke et al. 2008).
+//!
+//! This file is the CPU half and the reference statement of the equations; the GL
+//! compositor runs the same equations in GLSL (`plugins/gl/src/fibre.glsl`), each step
+//! numbered the same way ([F1] … [F9]) so that the two can be read side by side, and
+//! `plugins/gl/tests/fibre.rs` checks that a strand drawn by the GPU has the colour this
+//! function gives.
+//!
+//! With `t` the unit tangent from root to tip, `v` the unit direction to the eye, `l` to
+//! the light, `σa` the absorption per unit fibre radius, `β_m` the longitudinal
+//! roughness, `α` the cuticle tilt and `η` the index of refraction:
+//!
+//! - [F1] `θ_i = asin(t·l)`, `θ_o = asin(t·v)`, `θ_h = (θ_i + θ_o)/2`,
+//!   `θ_d = (θ_o − θ_i)/2`; `cos φ` between `l` and `v` projected on the normal plane.
+//! - [F2] Longitudinal widths from `β_m` as pbrt-v4 maps roughness to variance:
+//!   `s = 0.726 β_m + 0.812 β_m² + 3.7 β_m²⁰` (a standard deviation in radians), `s_R = s`,
+//!   `s_TT = s/2`, `s_TRT = 2s`; lobes are Gaussians `M_p = g(s_p, θ_h − α_p)` with
+//!   `α_R = −2α` (the primary highlight towards the root), `α_TT = α`, `α_TRT = 4α`
+//!   (the coloured secondary towards the tip).
+//! - [F3] Fresnel is Schlick's, `F(x) = f0 + (1 − f0)(1 − x)⁵`, `f0 = ((η − 1)/(η + 1))²`.
+//! - [F4] Azimuthal terms as Karis (2016) fits them: `N_R = ¼ cos(φ/2) F(√(½(1 + l·v)))`;
+//!   `η' = 1.19/cos θ_d + 0.36 cos θ_d`, `a = 1/η'`,
+//!   `h_TT = (1 + a(0.6 − 0.8 cos φ)) cos(φ/2)`,
+//!   `N_TT = (1 − F(cos θ_d √(1 − h_TT²)))² · exp(−σa · 2√(1 − h_TT² a²)/cos θ_t) ·
+//!   exp(−3.65 cos φ − 3.98)`; `N_TRT = (1 − F(½ cos θ_d))² F(½ cos θ_d) ·
+//!   exp(−σa · 4√(1 − ¾a²)/cos θ_t) · exp(17 cos φ − 16.78)`, with
+//!   `cos θ_t = √(1 − (sin θ_d/η)²)`. The absorption path is per unit radius, like the
+//!   path tracer's `σa`.
+//! - [F5] Single scattering `f_s = (M_R N_R + M_TT N_TT + M_TRT N_TRT) / max(cos² θ_d, 0.2)`,
+//!   radiance `E · T · f_s · cos θ_i` with `E` the light after falloff and surface shadows
+//!   and `T` the hair transmittance towards the light (the shadow providers').
+//! - [F6] Average attenuations of one fibre: forward `a_f = (1 − f0)² exp(−σa · 2√(1 − a₀²/4))`,
+//!   backward `a_b = f0 + (1 − f0)² f0 exp(−σa · 4√(1 − ¾a₀²))` (R and TRT), `a₀ = 1/η`.
+//!   Multiple backscattering (Zinke's series, first two terms):
+//!   `A_b = min(a_b a_f²/(1 − a_f²) + a_b³ a_f²/(1 − a_f²)³, 1)` with `a_f²` at most 0.9.
+//! - [F7] Strands in front towards the light: `n = ln T / ln(1 − o)` with `o` the
+//!   opacity one strand has in the shadow map ([`STRAND_OPACITY`]); the forward-scattered
+//!   fraction reaching the point `T_f = d_f a_fⁿ` (`d_f = 0.7`), its spread
+//!   `σ_f² = n s_TT²`.
+//! - [F8] Multiple scattering: `E cos θ_i [T_f d_b A_b g(√(2 s² + σ_f²), θ_h) / (π cos θ_d)
+//!   + max(T_f − T, 0) (a_f + a_b) / π²]` with `d_b = 0.7`: the light the hair in front
+//!   scatters forward reaches shadowed strands coloured and softened instead of being
+//!   cut off, and every lit strand is brightened by its neighbours' backscattering.
+//! - [F9] Ambient (a uniform environment): `ambient · (a_b + d_b A_b)`, the back-scattered
+//!   part (what goes forward is lost among the strands behind).
+//!
+//! The azimuthal roughness is not part of Karis's fit (its lobes have the width of
+//! `β_n ≈ 0.3`); it is accepted and ignored here.
+
+use glam::Vec3;
+
+use crate::lighting::{HairMaterial, Pigment};
+
+/// The opacity one strand has in a hair shadow map, for turning a transmittance into a
+/// number of strands ([F7]). A fully shadowed point of a binary map (transmittance
+/// [`MIN_TRANSMITTANCE`]) then lies behind 8 strands.
+pub const STRAND_OPACITY: f32 = 0.5;
+
+/// The least hair transmittance the model sees: points behind any number of strands
+/// still get the multiple-scattered light ([F8]). `(1 − o)⁸` with `o` = [`STRAND_OPACITY`].
+pub const MIN_TRANSMITTANCE: f32 = 1.0 / 256.0;
+
+/// Zinke et al.'s density factors.
+const D_F: f32 = 0.7;
+const D_B: f32 = 0.7;
+
+/// A fibre's parameters as the model reads them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FibreParams {
+    /// Absorption per unit fibre radius.
+    pub sigma_a: Vec3,
+    /// Longitudinal roughness β_m in [0, 1].
+    pub roughness: f32,
+    /// Cuticle tilt in radians.
+    pub tilt: f32,
+    pub ior: f32,
+}
+
+impl FibreParams {
+    /// The parameters of a strand of colour `strand` (linear RGB) made of `material`
+    /// (Mitsuba's default fibre when the script set none, with the strand's colour).
+    pub fn new(material: Option<&HairMaterial>, strand: Vec3) -> FibreParams {
+        let m = material.copied().unwrap_or(HairMaterial { pigment: Pigment::StrandColour, ..HairMaterial::default() });
+        FibreParams {
+            sigma_a: m.sigma_a(strand),
+            roughness: m.roughness.clamp(0.02, 1.0),
+            tilt: m.tilt.to_radians(),
+            ior: if m.ior.is_finite() && m.ior > 1.0 { m.ior } else { 1.55 },
+        }
+    }
+}
+
+#[inline]
+fn gaussian(s: f32, x: f32) -> f32 {
+    (-x * x / (2.0 * s * s)).exp() / (s * (2.0 * std::f32::consts::PI).sqrt())
+}
+
+#[inline]
+fn vexp(v: Vec3) -> Vec3 {
+    Vec3::new(v.x.exp(), v.y.exp(), v.z.exp())
+}
+
+/// [F3]
+#[inline]
+fn schlick(f0: f32, x: f32) -> f32 {
+    f0 + (1.0 - f0) * (1.0 - x.clamp(0.0, 1.0)).powi(5)
+}
+
+/// [F2] The longitudinal standard deviation for roughness `beta`.
+#[inline]
+pub fn longitudinal_width(beta: f32) -> f32 {
+    (0.726 * beta + 0.812 * beta * beta + 3.7 * beta.powi(20)).max(0.02)
+}
+
+/// [F6] `(a_f, a_b, A_b)` of a fibre.
+pub fn attenuations(p: &FibreParams) -> (Vec3, Vec3, Vec3) {
+    let f0 = ((p.ior - 1.0) / (p.ior + 1.0)).powi(2);
+    let a0 = 1.0 / p.ior;
+    let a_f = (1.0 - f0).powi(2) * vexp(-p.sigma_a * 2.0 * (1.0 - a0 * a0 / 4.0).sqrt());
+    let a_b = Vec3::splat(f0) + (1.0 - f0).powi(2) * f0 * vexp(-p.sigma_a * 4.0 * (1.0 - 0.75 * a0 * a0).sqrt());
+    // The series diverges as a fibre stops absorbing; light hair is bright, but no
+    // brighter than all the light that reaches it.
+    let af2 = (a_f * a_f).min(Vec3::splat(0.9));
+    let one = Vec3::ONE - af2;
+    let big_a_b = (a_b * af2 / one + a_b * a_b * a_b * af2 / (one * one * one)).min(Vec3::ONE);
+    (a_f, a_b, big_a_b)
+}
+
+/// The radiance one light sends towards the eye from a fibre point: `e` is the light
+/// after falloff and surface shadows, `transmittance` the hair's in front of it (at
+/// least [`MIN_TRANSMITTANCE`]). Equations [F1]–[F8].
+pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittance: f32) -> Vec3 {
+    use std::f32::consts::PI;
+    // [F1]
+    let sin_i = t.dot(l).clamp(-1.0, 1.0);
+    let sin_o = t.dot(v).clamp(-1.0, 1.0);
+    let cos_i = (1.0 - sin_i * sin_i).max(0.0).sqrt();
+    let (theta_i, theta_o) = (sin_i.asin(), sin_o.asin());
+    let theta_h = 0.5 * (theta_i + theta_o);
+    let theta_d = 0.5 * (theta_o - theta_i);
+    let cos_d = theta_d.cos();
+    let lp = l - t * sin_i;
+    let vp = v - t * sin_o;
+    let denom = (lp.length_squared() * vp.length_squared()).sqrt();
+    let cos_phi = if denom > 1e-8 { (lp.dot(vp) / denom).clamp(-1.0, 1.0) } else { 1.0 };
+    let cos_half_phi = (0.5 + 0.5 * cos_phi).max(0.0).sqrt();
+    // [F2]
+    let s = longitudinal_width(p.roughness);
+    let m_r = gaussian(s, theta_h + 2.0 * p.tilt);
+    let m_tt = gaussian(0.5 * s, theta_h - p.tilt);
+    let m_trt = gaussian(2.0 * s, theta_h - 4.0 * p.tilt);
+    // [F3], [F4]
+    let f0 = ((p.ior - 1.0) / (p.ior + 1.0)).powi(2);
+    let n_r = 0.25 * cos_half_phi * schlick(f0, (0.5 + 0.5 * l.dot(v)).max(0.0).sqrt());
+    let eta_p = 1.19 / cos_d + 0.36 * cos_d;
+    let a = 1.0 / eta_p;
+    let sin_t = theta_d.sin() / p.ior;
+    let cos_t = (1.0 - sin_t * sin_t).max(0.05).sqrt();
+    let h_tt = (1.0 + a * (0.6 - 0.8 * cos_phi)) * cos_half_phi;
+    let f_tt = schlick(f0, cos_d * (1.0 - h_tt * h_tt).max(0.0).sqrt());
+    let n_tt = (1.0 - f_tt).powi(2)
+        * vexp(-p.sigma_a * (2.0 * (1.0 - h_tt * h_tt * a * a).max(0.0).sqrt() / cos_t))
+        * (-3.65 * cos_phi - 3.98).exp();
+    let f_trt = schlick(f0, 0.5 * cos_d);
+    let n_trt = (1.0 - f_trt).powi(2)
+        * f_trt
+        * vexp(-p.sigma_a * (4.0 * (1.0 - 0.75 * a * a).max(0.0).sqrt() / cos_t))
+        * (17.0 * cos_phi - 16.78).exp();
+    // [F5]
+    let f_s = (Vec3::splat(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) / (cos_d * cos_d).max(0.2);
+    let tr = transmittance.clamp(MIN_TRANSMITTANCE, 1.0);
+    let single = f_s * tr;
+    // [F6], [F7]
+    let (a_f, a_b, big_a_b) = attenuations(p);
+    let n = tr.ln() / (1.0 - STRAND_OPACITY).ln();
+    let t_f = D_F * Vec3::new(a_f.x.powf(n), a_f.y.powf(n), a_f.z.powf(n));
+    let spread = (2.0 * s * s + n * 0.25 * s * s).sqrt();
+    // [F8]
+    let multiple = t_f * D_B * big_a_b * (gaussian(spread, theta_h) / (PI * cos_d.max(0.2)))
+        + (t_f - Vec3::splat(tr)).max(Vec3::ZERO) * (a_f + a_b) / (PI * PI);
+    e * cos_i * (single + multiple)
+}
+
+/// [F9] What a uniform environment `ambient` gives: what the fibre and the hair behind it
+/// scatter back. The forward-scattered part goes on into the hair (the strands behind
+/// hide most of the environment), so it is left out rather than counted as reflected.
+pub fn ambient_radiance(p: &FibreParams, ambient: Vec3) -> Vec3 {
+    let (_, a_b, big_a_b) = attenuations(p);
+    ambient * (a_b + D_B * big_a_b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brown() -> FibreParams {
+        FibreParams::new(Some(&HairMaterial::default()), Vec3::ONE)
+    }
+
+    #[test]
+    fn the_primary_highlight_lies_towards_the_root() {
+        // Tangent +Y (root to tip); the eye in front; the light swept along the fibre.
+        let p = FibreParams { sigma_a: Vec3::splat(50.0), ..brown() };
+        let t = Vec3::Y;
+        let v = Vec3::Z;
+        let best = (-80..=80)
+            .map(|d| (d as f32).to_radians())
+            .max_by(|a, b| {
+                let r = |x: f32| radiance(&p, t, v, Vec3::new(0.0, x.sin(), x.cos()), Vec3::ONE, 1.0).x;
+                r(*a).total_cmp(&r(*b))
+            })
+            .unwrap();
+        // θ_h = θ_i/2 peaks at −2α: the light is towards the root.
+        assert!((best - (-4.0 * p.tilt)).abs() < 2f32.to_radians(), "{}", best.to_degrees());
+    }
+
+    #[test]
+    fn back_light_comes_through_coloured_and_shadowed_points_still_glow() {
+        let p = brown();
+        let t = Vec3::Y;
+        let front = radiance(&p, t, Vec3::Z, Vec3::Z, Vec3::ONE, 1.0);
+        let back = radiance(&p, t, Vec3::Z, -Vec3::Z, Vec3::ONE, 1.0);
+        assert!(back.x > back.z * 3.0, "TT is coloured by the absorption: {back}");
+        assert!(front.min_element() > 0.0);
+        let deep = radiance(&p, t, Vec3::Z, Vec3::new(0.0, 0.3, 0.95).normalize(), Vec3::ONE, 0.0);
+        assert!(deep.x > 0.0 && deep.x < front.x, "{deep} vs {front}");
+        assert!(radiance(&p, t, Vec3::Z, Vec3::Z, Vec3::ONE, 0.5).x < front.x);
+    }
+}

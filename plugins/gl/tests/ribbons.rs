@@ -1,0 +1,173 @@
+//! Strands with width: anti-aliased ribbons (coverage of sub-pixel strands, no stair
+//! steps on a tilted edge) and the `fibre` model run on the GPU against its CPU half.
+
+mod common;
+
+use grsh_engine::fibre::FibreParams;
+use grsh_engine::glam::{DVec3, Vec3};
+use grsh_engine::{transmittance_byte, GpuStrandShading, HairMaterial, LightSample, PointLight, StrandPoint, StrandShader};
+use grsh_gl::{FibreShader, GlContext, HairInput, HairOutput, HairPass, HairStrands};
+
+const W: u32 = 65;
+const H: u32 = 41;
+const FOV: f64 = 30.0;
+const DEPTH: f32 = 10.0;
+
+fn render(ctx: &GlContext, strands: &HairStrands) -> HairOutput {
+    let mut pass = HairPass::new(ctx).unwrap();
+    pass.render(&HairInput { camera: common::camera(FOV), width: W, height: H, strands, background: None }).unwrap()
+}
+
+/// World units per pixel at the strands' depth.
+fn unit_per_pixel() -> f32 {
+    2.0 * DEPTH * (FOV as f32 / 2.0).to_radians().tan() / H as f32
+}
+
+/// A white strand `width` pixels wide from (x0, y0) to (x1, y1), in pixels from the image
+/// centre (y up), cut into 8 segments; with `radii` false it is the seed's 1-pixel line.
+fn strand(width: f32, from: (f32, f32), to: (f32, f32), radii: bool) -> HairStrands {
+    let u = unit_per_pixel();
+    let pts: Vec<Vec3> = (0..=8)
+        .map(|k| {
+            let f = k as f32 / 8.0;
+            Vec3::new((from.0 + (to.0 - from.0) * f) * u, (from.1 + (to.1 - from.1) * f) * u, -DEPTH)
+        })
+        .collect();
+    let mut s = HairStrands::new();
+    s.push_strand_uniform(&pts, [1.0, 1.0, 1.0, 1.0]);
+    if radii {
+        s.radii = vec![0.5 * width * u; pts.len()];
+    }
+    s
+}
+
+/// Each column's summed coverage and its centroid (rows from the top), for columns away
+/// from the ends.
+fn columns(out: &HairOutput) -> Vec<(f32, f32)> {
+    (8..W - 8)
+        .map(|x| {
+            let (mut sum, mut moment) = (0.0, 0.0);
+            for y in 0..H {
+                let c = out.image.pixel(x, y).x;
+                sum += c;
+                moment += c * y as f32;
+            }
+            (sum, moment / sum.max(1e-9))
+        })
+        .collect()
+}
+
+#[test]
+fn a_strand_covers_its_width_of_each_column_at_sub_pixel_widths() {
+    let ctx = common::context();
+    for width in [0.2f32, 0.35, 0.5, 0.75, 1.0, 1.5, 3.0] {
+        // Off the pixel centres, so the edge filter is what decides.
+        for y in [0.0f32, 0.3, 0.5] {
+            let out = render(&ctx, &strand(width, (-40.0, y), (40.0, y), true));
+            for (x, (sum, _)) in columns(&out).into_iter().enumerate() {
+                assert!(
+                    (sum - width).abs() <= 0.1 * width + 1.0 / 255.0,
+                    "width {width} px at {y}: column {x} covers {sum}"
+                );
+            }
+        }
+    }
+}
+
+/// The centroid of a tilted strand's columns, against a straight line fitted to them:
+/// a stair-stepped edge moves in whole-pixel jumps, an anti-aliased one smoothly.
+fn centroid_residual(out: &HairOutput) -> (f32, f32) {
+    let c = columns(out);
+    let n = c.len() as f32;
+    let (sx, sy): (f32, f32) = c.iter().enumerate().fold((0.0, 0.0), |a, (i, p)| (a.0 + i as f32, a.1 + p.1));
+    let (mx, my) = (sx / n, sy / n);
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, p) in c.iter().enumerate() {
+        sxy += (i as f32 - mx) * (p.1 - my);
+        sxx += (i as f32 - mx).powi(2);
+    }
+    let slope = sxy / sxx;
+    let worst = c.iter().enumerate().map(|(i, p)| (p.1 - (my + slope * (i as f32 - mx))).abs()).fold(0.0, f32::max);
+    let sums: Vec<f32> = c.iter().map(|p| p.0).collect();
+    let mean = sums.iter().sum::<f32>() / n;
+    let spread = sums.iter().map(|s| (s - mean).abs() / mean).fold(0.0, f32::max);
+    (worst, spread)
+}
+
+#[test]
+fn a_slightly_rotated_strand_has_no_stair_steps() {
+    let ctx = common::context();
+    // About 4.5 degrees: the seed's lines step one row every 13 columns.
+    for width in [0.5f32, 1.2, 2.5] {
+        let out = render(&ctx, &strand(width, (-40.0, -3.0), (40.0, 3.3), true));
+        let (residual, spread) = centroid_residual(&out);
+        assert!(residual < 0.1, "width {width}: the centre line wanders {residual} px from straight");
+        assert!(spread < 0.1, "width {width}: column coverage varies by {spread}");
+    }
+    // The check sees the seed's stair steps.
+    let lines = render(&ctx, &strand(1.0, (-40.0, -3.0), (40.0, 3.3), false));
+    let (residual, _) = centroid_residual(&lines);
+    assert!(residual > 0.3, "1-pixel lines should step: {residual}");
+}
+
+#[test]
+fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
+    let ctx = common::context();
+    let light = PointLight { position: DVec3::new(3.0, 4.0, -2.0), colour: Vec3::new(300.0, 280.0, 250.0), falloff: [0.0, 0.0, 1.0] };
+    let back = PointLight { position: DVec3::new(-1.0, 1.0, -20.0), colour: Vec3::new(40.0, 40.0, 40.0), falloff: [0.0, 0.0, 1.0] };
+    let ambient = Vec3::splat(0.05);
+    for (material, transmittance) in [
+        (HairMaterial::default(), [1.0f32, 1.0]),
+        (HairMaterial::default(), [0.5, 0.0]),
+        (HairMaterial { pigment: grsh_engine::Pigment::Melanin { eumelanin: 0.3, pheomelanin: 0.8 }, roughness: 0.2, tilt: 3.0, ..HairMaterial::default() }, [0.25, 1.0]),
+    ] {
+        // A wide strand (12 pixels) whose middle joint is at the image centre.
+        let u = unit_per_pixel();
+        let pts = [Vec3::new(-30.0 * u, -4.0 * u, -DEPTH), Vec3::new(0.0, 0.0, -DEPTH), Vec3::new(30.0 * u, 4.0 * u, -DEPTH)];
+        let params = FibreParams::new(Some(&material), Vec3::ONE);
+        let mut s = HairStrands::new();
+        let sigma = params.sigma_a;
+        s.push_strand_uniform(&pts, [sigma.x, sigma.y, sigma.z, 1.0]);
+        s.radii = vec![6.0 * u; 3];
+        // The back light is blocked by a surface where its transmittance is 0.
+        let bytes = |t: f32, blocked: bool| if blocked { 0 } else { transmittance_byte(t) };
+        let tb = [bytes(transmittance[0], false), bytes(transmittance[1], transmittance[1] == 0.0), 0, 0];
+        s.gpu = Some(GpuStrandShading {
+            model: "fibre".into(),
+            eye: Vec3::ZERO,
+            ambient,
+            lights: vec![light, back],
+            materials: vec![params],
+            point_material: vec![0, 0, 1 << 31],
+            transmittance: vec![tb; 3],
+        });
+        let out = render(&ctx, &s);
+        let got = out.image.pixel(W / 2, H / 2);
+        // The CPU half, as the ray tracer's curve hits call it.
+        let p = pts[1];
+        let samples: Vec<LightSample> = [light, back]
+            .iter()
+            .zip(transmittance)
+            .zip(tb)
+            .filter(|(_, b)| *b != 0)
+            .map(|((l, _), b)| {
+                let t = (b - 1) as f32 / 254.0;
+                let d = l.position.as_vec3() - p;
+                LightSample { direction: d.normalize(), colour: l.colour * l.attenuation(d.length()) * t, transmittance: t }
+            })
+            .collect();
+        let point = StrandPoint {
+            position: p,
+            tangent: (pts[2] - pts[1]).normalize(),
+            to_eye: (-p).normalize(),
+            colour: Vec3::ONE,
+            material: Some(grsh_engine::Material { hair: Some(material), ..grsh_engine::Material::phong(Vec3::ONE, Vec3::ZERO, 0.0) }),
+        };
+        let want = FibreShader.shade(&point, ambient, &mut samples.into_iter());
+        assert!(want.max_element() < 1.0 && want.min_element() > 0.01, "keep the test in 8-bit range: {want} (GPU {got})");
+        assert!(
+            (got - want).abs().max_element() <= 0.02 * want.max_element() + 1.5 / 255.0,
+            "{material:?} T {transmittance:?}: GPU {got} vs CPU {want}"
+        );
+    }
+}
