@@ -45,13 +45,13 @@ pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformO
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
 pub use strands::{read_strands, write_strands_to, StrandFormat, StrandMaterialInfo};
 pub use tiles::{PixelRect, Tile, TileSpec};
+pub use traits::{transmittance_byte, GpuStrandShading, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
 pub use traits::{
     Accelerator, Collider, ColliderFactory, ColliderShape, CompositeJob, CompositeOutput, Hit, InstanceDesc,
     LightSample, LitStrands, PixelMeaning, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput,
     RenderStats, Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory, StrandCompositor, StrandPoint,
     StrandShader, TraceableScene,
 };
-pub use traits::{transmittance_byte, GpuStrandShading, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
 pub use traits::{PerStrand, StrandModifier, StrandRoots};
 
 /// Re-exported so that plugins use the same vector types as the engine.

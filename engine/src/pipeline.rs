@@ -26,6 +26,7 @@ use rayon::prelude::*;
 
 use crate::camera::Camera;
 use crate::error::{EngineError, Result};
+use crate::fibre::FibreParams;
 use crate::geometry::{CurveSet, Geometry};
 use crate::image::Image;
 use crate::lighting::PointLight;
@@ -34,11 +35,10 @@ use crate::plugin::{Preset, Registry};
 use crate::progress::Progress;
 use crate::scene::{FlatInstance, FlatScene};
 use crate::tiles::PixelRect;
-use crate::fibre::FibreParams;
 use crate::traits::{
-    transmittance_byte, Accelerator, CompositeJob, GpuStrandShading, LightSample, LitStrands, Ray, RenderContext, RenderJob, RenderOptions, RenderStats,
-    Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory, StrandCompositor, StrandPoint, StrandShader,
-    TraceableScene, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS,
+    transmittance_byte, Accelerator, CompositeJob, GpuStrandShading, LightSample, LitStrands, Ray, RenderContext,
+    RenderJob, RenderOptions, RenderStats, Renderer, SceneGeometry, ShadowProvider, ShadowProviderFactory,
+    StrandCompositor, StrandPoint, StrandShader, TraceableScene, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS,
 };
 
 /// The keys that choose stages rather than set parameters.
@@ -608,7 +608,9 @@ fn light_joints(plan: &FramePlan, job: &RenderJob<'_>, parts: &HairParts, lighti
         let m = inst.world_from_object.as_mat4();
         let radius_scale = Mat3::from_mat4(m).determinant().abs().cbrt();
         let material = inst.material;
-        let shaded: Vec<(Vec<Vec3>, Vec<[f32; 4]>, Vec<f32>)> = (0..curves.strand_count())
+        // Points, colours and radii of one strand.
+        type Strand = (Vec<Vec3>, Vec<[f32; 4]>, Vec<f32>);
+        let shaded: Vec<Strand> = (0..curves.strand_count())
             .into_par_iter()
             .step_by(step)
             .map_init(
@@ -728,7 +730,9 @@ fn joint_visibility(
                             let offset = strand_ray_offset(p, r);
                             let mut t = [0u8; 4];
                             for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {
-                                *b = lighting.light(li, p, offset, &mut rays).map_or(0, |l| transmittance_byte(l.transmittance));
+                                *b = lighting
+                                    .light(li, p, offset, &mut rays)
+                                    .map_or(0, |l| transmittance_byte(l.transmittance));
                             }
                             t
                         })

@@ -324,7 +324,11 @@ impl LitStrands {
             return Err(format!("{} colours for {} points (one per point)", self.colours.len(), self.points.len()));
         }
         if !self.radii.is_empty() && self.radii.len() != self.points.len() {
-            return Err(format!("{} radii for {} points (one per point, or none)", self.radii.len(), self.points.len()));
+            return Err(format!(
+                "{} radii for {} points (one per point, or none)",
+                self.radii.len(),
+                self.points.len()
+            ));
         }
         if let Some(i) = self.radii.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
             return Err(format!("radius {i} is not a finite distance: {}", self.radii[i]));
@@ -334,7 +338,9 @@ impl LitStrands {
                 return Err("GPU shading needs a material and a transmittance per point".into());
             }
             if g.lights.len() > MAX_GPU_LIGHTS || g.materials.len() > MAX_GPU_MATERIALS {
-                return Err(format!("GPU shading takes at most {MAX_GPU_LIGHTS} lights and {MAX_GPU_MATERIALS} materials"));
+                return Err(format!(
+                    "GPU shading takes at most {MAX_GPU_LIGHTS} lights and {MAX_GPU_MATERIALS} materials"
+                ));
             }
             if g.point_material.iter().any(|m| (m & 0xffff) as usize >= g.materials.len()) {
                 return Err("a point names a material GPU shading was not given".into());

@@ -13,8 +13,8 @@ use grsh_engine::scene::FlatInstance;
 use grsh_engine::{
     Camera, CompositeJob, CompositeOutput, CurveSet, FlatScene, FramePlan, FrameSettings, Geometry, HairMaterial,
     Image, LightSample, LitStrands, Material, NodeId, ParamValue, PixelMeaning, PointLight, Primitive, Registry,
-    RenderContext, RenderJob, RenderOutput, RenderStats, Renderer, Result, StrandCompositor, StrandPoint,
-    StrandShader, Transfer,
+    RenderContext, RenderJob, RenderOutput, RenderStats, Renderer, Result, StrandCompositor, StrandPoint, StrandShader,
+    Transfer,
 };
 
 /// An accelerator over nothing: no ray hits.
@@ -116,7 +116,10 @@ fn scene() -> FlatScene {
         }
         c.strand_colours.push([0.5, 0.3, 0.2, 1.0]);
     }
-    let hair = HairMaterial { pigment: grsh_engine::Pigment::Melanin { eumelanin: 1.3, pheomelanin: 0.2 }, ..HairMaterial::default() };
+    let hair = HairMaterial {
+        pigment: grsh_engine::Pigment::Melanin { eumelanin: 1.3, pheomelanin: 0.2 },
+        ..HairMaterial::default()
+    };
     FlatScene {
         prototypes: vec![Arc::new(Strands(Arc::new(c)))],
         instances: vec![FlatInstance {
@@ -146,7 +149,15 @@ fn run(gpu: bool, lights: usize) -> (usize, LitStrands, Transfer) {
         .collect();
     let flat = scene();
     let camera = Camera { eye: DVec3::new(0.0, 2.0, 10.0), view: DVec3::NEG_Z, up: DVec3::Y, fov_y_degrees: 40.0 };
-    let req = FrameRequest { scene: &flat, camera, width: 16, height: 16, ambient: Vec3::ZERO, lights: &lights, window: None };
+    let req = FrameRequest {
+        scene: &flat,
+        camera,
+        width: 16,
+        height: 16,
+        ambient: Vec3::ZERO,
+        lights: &lights,
+        window: None,
+    };
     let out = render_frame(&plan, &req, &NoProgress).unwrap();
     let strands = seen.lock().unwrap().take().unwrap();
     (calls.load(Ordering::Relaxed), strands, out.output.transfer)

@@ -519,8 +519,9 @@ pub(crate) fn render_with(
     let window = crate::animation::window(lua, width, height).map_err(fail)?;
     let out = crate::frame::render_flat_window(&plan, &flat, &view, width, height, window, &progress).map_err(fail)?;
     let write_start = Instant::now();
-    let written = crate::animation::write_output(lua, Path::new(&file), &out.image, &plan, &out.output, width, height, window)
-        .map_err(fail)?;
+    let written =
+        crate::animation::write_output(lua, Path::new(&file), &out.image, &plan, &out.output, width, height, window)
+            .map_err(fail)?;
     let (path, file) = (written.as_path(), written.display().to_string());
     let mut stages = out.stages;
     stages.push(("write", write_start.elapsed().as_secs_f64()));

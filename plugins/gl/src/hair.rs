@@ -166,25 +166,18 @@ void main() {
 "#;
 
 /// Coverage of the pixel by the strand, from the distance to its centre line (a box
-/// filter one pixel wide), times the sub-pixel width factor. Opaque strands keep what
-/// covers at least half the pixel.
+/// filter one pixel wide), times the sub-pixel width factor. Coverage is alpha even for
+/// opaque strands (`blend = false` forces only the strand's own alpha to 1): dropping
+/// what covers less than half a pixel would lose every strand thinner than that.
 const RIBBON_FS: &str = r#"#version 450 core
 in vec4 v_colour;
 noperspective in float v_across;
 noperspective in float v_half;
 noperspective in float v_cover;
-uniform float opaque;
 out vec4 frag;
 void main() {
     float coverage = clamp(v_half + 0.5 - abs(v_across), 0.0, 1.0) * v_cover;
-    if (opaque > 0.5) {
-        if (coverage < 0.5) {
-            discard;
-        }
-        frag = vec4(v_colour.rgb, 1.0);
-    } else {
-        frag = vec4(v_colour.rgb, v_colour.a * coverage);
-    }
+    frag = vec4(v_colour.rgb, v_colour.a * coverage);
 }
 "#;
 
@@ -476,25 +469,24 @@ impl<'c> RibbonDrawer<'c> {
         unsafe {
             common_state();
             gl::UseProgram(p.id);
-            gl::UniformMatrix4fv(p.uniform("clip_from_world"), 1, gl::FALSE, projection.clip_from_world().to_cols_array().as_ptr());
+            gl::UniformMatrix4fv(
+                p.uniform("clip_from_world"),
+                1,
+                gl::FALSE,
+                projection.clip_from_world().to_cols_array().as_ptr(),
+            );
             gl::Uniform2f(p.uniform("viewport"), w as f32, h as f32);
             gl::Uniform1f(p.uniform("pixels_per_unit"), projection.pixels_per_unit());
             gl::Enable(gl::DEPTH_TEST);
             gl::DepthFunc(gl::GREATER);
-            match blend {
-                Blend::Alpha => {
-                    gl::Uniform1f(p.uniform("opaque"), 0.0);
-                    gl::DepthMask(gl::FALSE);
-                    gl::Enable(gl::BLEND);
-                    gl::BlendEquation(gl::FUNC_ADD);
-                    gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
-                }
-                Blend::Opaque => {
-                    gl::Uniform1f(p.uniform("opaque"), 1.0);
-                    gl::DepthMask(gl::TRUE);
-                    gl::Disable(gl::BLEND);
-                }
-            }
+            // Ribbons always blend their coverage; opaque strands also write their depth
+            // (the seed's NO_PIXEL_BLEND), which hides nothing drawn later, back to front.
+            gl::Enable(gl::BLEND);
+            gl::BlendEquation(gl::FUNC_ADD);
+            gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
+            let opaque = blend == Blend::Opaque;
+            gl::Uniform1f(p.uniform("opaque"), if opaque { 1.0 } else { 0.0 });
+            gl::DepthMask(if opaque { gl::TRUE } else { gl::FALSE });
             gl::BindVertexArray(self.buffers.vao);
             gl::DrawArrays(gl::TRIANGLES, 0, (segments * 6) as i32);
             gl::BindVertexArray(0);

@@ -5,7 +5,9 @@ mod common;
 
 use grsh_engine::fibre::FibreParams;
 use grsh_engine::glam::{DVec3, Vec3};
-use grsh_engine::{transmittance_byte, GpuStrandShading, HairMaterial, LightSample, PointLight, StrandPoint, StrandShader};
+use grsh_engine::{
+    transmittance_byte, GpuStrandShading, HairMaterial, LightSample, PointLight, StrandPoint, StrandShader,
+};
 use grsh_gl::{FibreShader, GlContext, HairInput, HairOutput, HairPass, HairStrands};
 
 const W: u32 = 65;
@@ -113,17 +115,34 @@ fn a_slightly_rotated_strand_has_no_stair_steps() {
 #[test]
 fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
     let ctx = common::context();
-    let light = PointLight { position: DVec3::new(3.0, 4.0, -2.0), colour: Vec3::new(300.0, 280.0, 250.0), falloff: [0.0, 0.0, 1.0] };
-    let back = PointLight { position: DVec3::new(-1.0, 1.0, -20.0), colour: Vec3::new(40.0, 40.0, 40.0), falloff: [0.0, 0.0, 1.0] };
+    let light = PointLight {
+        position: DVec3::new(3.0, 4.0, -2.0),
+        colour: Vec3::new(300.0, 280.0, 250.0),
+        falloff: [0.0, 0.0, 1.0],
+    };
+    let back = PointLight {
+        position: DVec3::new(-1.0, 1.0, -20.0),
+        colour: Vec3::new(40.0, 40.0, 40.0),
+        falloff: [0.0, 0.0, 1.0],
+    };
     let ambient = Vec3::splat(0.05);
     for (material, transmittance) in [
         (HairMaterial::default(), [1.0f32, 1.0]),
         (HairMaterial::default(), [0.5, 0.0]),
-        (HairMaterial { pigment: grsh_engine::Pigment::Melanin { eumelanin: 0.3, pheomelanin: 0.8 }, roughness: 0.2, tilt: 3.0, ..HairMaterial::default() }, [0.25, 1.0]),
+        (
+            HairMaterial {
+                pigment: grsh_engine::Pigment::Melanin { eumelanin: 0.3, pheomelanin: 0.8 },
+                roughness: 0.2,
+                tilt: 3.0,
+                ..HairMaterial::default()
+            },
+            [0.25, 1.0],
+        ),
     ] {
         // A wide strand (12 pixels) whose middle joint is at the image centre.
         let u = unit_per_pixel();
-        let pts = [Vec3::new(-30.0 * u, -4.0 * u, -DEPTH), Vec3::new(0.0, 0.0, -DEPTH), Vec3::new(30.0 * u, 4.0 * u, -DEPTH)];
+        let pts =
+            [Vec3::new(-30.0 * u, -4.0 * u, -DEPTH), Vec3::new(0.0, 0.0, -DEPTH), Vec3::new(30.0 * u, 4.0 * u, -DEPTH)];
         let params = FibreParams::new(Some(&material), Vec3::ONE);
         let mut s = HairStrands::new();
         let sigma = params.sigma_a;
@@ -153,7 +172,11 @@ fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
             .map(|((l, _), b)| {
                 let t = (b - 1) as f32 / 254.0;
                 let d = l.position.as_vec3() - p;
-                LightSample { direction: d.normalize(), colour: l.colour * l.attenuation(d.length()) * t, transmittance: t }
+                LightSample {
+                    direction: d.normalize(),
+                    colour: l.colour * l.attenuation(d.length()) * t,
+                    transmittance: t,
+                }
             })
             .collect();
         let point = StrandPoint {
@@ -161,10 +184,16 @@ fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
             tangent: (pts[2] - pts[1]).normalize(),
             to_eye: (-p).normalize(),
             colour: Vec3::ONE,
-            material: Some(grsh_engine::Material { hair: Some(material), ..grsh_engine::Material::phong(Vec3::ONE, Vec3::ZERO, 0.0) }),
+            material: Some(grsh_engine::Material {
+                hair: Some(material),
+                ..grsh_engine::Material::phong(Vec3::ONE, Vec3::ZERO, 0.0)
+            }),
         };
         let want = FibreShader.shade(&point, ambient, &mut samples.into_iter());
-        assert!(want.max_element() < 1.0 && want.min_element() > 0.01, "keep the test in 8-bit range: {want} (GPU {got})");
+        assert!(
+            want.max_element() < 1.0 && want.min_element() > 0.01,
+            "keep the test in 8-bit range: {want} (GPU {got})"
+        );
         assert!(
             (got - want).abs().max_element() <= 0.02 * want.max_element() + 1.5 / 255.0,
             "{material:?} T {transmittance:?}: GPU {got} vs CPU {want}"

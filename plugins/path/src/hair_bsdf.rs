@@ -75,7 +75,6 @@ const MIN_ETA: f32 = 1.0001;
 /// BSDF black, so no reference image can depend on values below this.
 pub const MIN_ROUGHNESS: f32 = 0.01;
 
-
 /// Mitsuba's RGB luminance weights, used to pick a lobe. pbrt-v4 uses the plain channel average instead; Mitsuba's
 /// choice changes only the sampling pdf, not the expected image, but we follow it so noise behaves alike.
 const LUMINANCE: Vec3 = Vec3::new(0.212_671, 0.715_160, 0.072_169);
