@@ -39,10 +39,11 @@
 //!   opacity one strand has in the shadow map ([`STRAND_OPACITY`]); the forward-scattered
 //!   fraction reaching the point `T_f = d_f a_fⁿ` (`d_f = 0.7`), its spread
 //!   `σ_f² = n s_TT²`.
-//! - [F8] Multiple scattering: `E cos θ_i [T_f d_b A_b g(√(2 s² + σ_f²), θ_h) / (π cos θ_d)
-//!   + max(T_f − T, 0) (a_f + a_b) / π²]` with `d_b = 0.7`. The light the hair in front
-//!   scatters forward reaches shadowed strands coloured and softened instead of being cut
-//!   off, and every lit strand is brightened by its neighbours' backscattering.
+//! - [F8] Multiple scattering, with `d_b = 0.7`:
+//!   `E cos θ_i [T_f d_b A_b g(√(2 s² + σ_f²), θ_h) / (π cos θ_d) + max(T_f − T, 0) (a_f + a_b) / π²]`.
+//!   The light the hair in front scatters forward reaches shadowed strands coloured and
+//!   softened instead of being cut off, and every lit strand is brightened by its
+//!   neighbours' backscattering.
 //! - [F9] Ambient (a uniform environment): `ambient · (a_b + d_b A_b)`, the back-scattered
 //!   part (what goes forward is lost among the strands behind).
 //!

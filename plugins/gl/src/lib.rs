@@ -13,6 +13,10 @@
 //!   writes off and `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` blending, over an optional
 //!   background image whose colour *and depth* are loaded first, so hair behind opaque
 //!   geometry is hidden. `blend = false` is the seed's `NO_PIXEL_BLEND`: opaque lines.
+//!   Strands that come with radii (every composited frame's) are drawn instead as
+//!   anti-aliased ribbons with their projected width, expanded in the vertex shader, and
+//!   when they come with GPU shading inputs they are first shaded per point by the
+//!   [`FibreShader`]'s compute shader (`fibre.glsl`).
 //! - [`PreviewRenderer`] (renderer `"gl-preview"`) and [`GlPlugin`] (plugin `"gl"`), which
 //!   registers it.
 //!
