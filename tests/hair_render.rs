@@ -17,6 +17,8 @@ fn differing(a: &Png, b: &Png, threshold: u8) -> usize {
 
 /// A sphere at the origin seen from +z, and a tuft of hair at `z`; `with_hair` says
 /// whether the hair node is in the scene.
+/// The scene asks for the seed's strand shader: these checks pin its colours and its
+/// linear files (the default `fibre` writes sRGB wherever it draws hair).
 fn sphere_and_tuft(z: f64, with_hair: bool) -> String {
     format!(
         "red = gr.material({{0.8, 0.1, 0.1}}, {{0, 0, 0}}, 0)
@@ -28,7 +30,7 @@ tuft = gr.hair('tuft', {{centre = {{0, 0, {z}}}, radii = {{0.3, 0.3, 0.05}}, den
                         length = 0.4, force = {{0, 0, 0}}, collision = false, colour = {{0.1, 0.9, 0.1}}, alpha = 0.7}})
 {}
 gr.render(root, 'out.png', 96, 96, {{0, 0, 6}}, {{0, 0, -1}}, {{0, 1, 0}}, 30, {{0.3, 0.3, 0.3}},
-          {{gr.light({{0, 0, 10}}, {{1, 1, 1}}, {{1, 0, 0}})}})
+          {{gr.light({{0, 0, 10}}, {{1, 1, 1}}, {{1, 0, 0}})}}, {{strand_shader = 'seed'}})
 ",
         if with_hair { "root:add_child(tuft)" } else { "" }
     )
@@ -80,7 +82,7 @@ canopy = gr.hair('canopy', {{centre = {{0, 2.2, 0}}, radii = {{2.5, 0.05, 2.5}},
                              length = 0.3, force = {{0, 0, 0}}, collision = false, radius = 0.01}})
 {}
 gr.render(root, 'out.png', 96, 96, {{0, 0.6, 7}}, {{0, -0.1, -1}}, {{0, 1, 0}}, 30, {{0.1, 0.1, 0.1}},
-          {{gr.light({{0, 8, 0}}, {{1, 1, 1}}, {{1, 0, 0}})}})
+          {{gr.light({{0, 8, 0}}, {{1, 1, 1}}, {{1, 0, 0}})}}, {{strand_shader = 'seed'}})
 ",
             if with_hair { "root:add_child(canopy)" } else { "" }
         )
