@@ -15,6 +15,7 @@ pub mod budget;
 pub mod camera;
 pub mod cube_faces;
 pub mod error;
+pub mod fibre;
 pub mod geometry;
 pub mod image;
 pub mod lighting;
@@ -45,6 +46,7 @@ pub use scene::{FlatScene, NodeId, NodeKind, SceneGraph, TransformOp, TransformO
 pub use script::{FieldError, Returns, ScriptFn, ScriptFunction};
 pub use strands::{read_strands, write_strands_to, StrandFormat, StrandMaterialInfo};
 pub use tiles::{PixelRect, Tile, TileSpec};
+pub use traits::{transmittance_byte, GpuStrandShading, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
 pub use traits::{
     Accelerator, Collider, ColliderFactory, ColliderShape, CompositeJob, CompositeOutput, Hit, InstanceDesc,
     LightSample, LitStrands, PixelMeaning, Primitive, Ray, RenderContext, RenderJob, RenderOptions, RenderOutput,
