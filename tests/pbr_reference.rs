@@ -190,44 +190,68 @@ fn interactive_rel_mae(name: &str, shader: &str) -> f64 {
         ours.write(&path, &options).unwrap();
     }
     let theirs = Image::read(&dir.join("reference.exr")).unwrap();
-    reference::compare(&ours, &theirs).unwrap().rel_mae[3]
+    if let Ok(keep) = std::env::var("GRSH_KEEP_PBR_RENDERS") {
+        let options = grsh_engine::image::WriteOptions { transfer: grsh_engine::Transfer::Srgb, ..Default::default() };
+        theirs.write(&Path::new(&keep).join(format!("{name}-mitsuba.png")), &options).unwrap();
+        // The mean of each eighth of the rows, ours then Mitsuba's: where the two part.
+        let band = |img: &Image, b: u32| -> [f64; 3] {
+            let mut m = [0.0f64; 3];
+            let rows = img.height / 8;
+            for y in b * rows..(b + 1) * rows {
+                for x in 0..img.width {
+                    let c = img.colour[img.index(x, y)];
+                    for (k, v) in m.iter_mut().enumerate() {
+                        *v += f64::from(c[k]) / f64::from(rows * img.width);
+                    }
+                }
+            }
+            m
+        };
+        for b in 0..8 {
+            eprintln!("{name}-{shader} rows {b}/8: ours {:.5?} mitsuba {:.5?}", band(&ours, b), band(&theirs, b));
+        }
+    }
+    let m = reference::compare(&ours, &theirs).unwrap();
+    eprintln!("{name}-{shader}: rel_mae {:.4}, rel_bias {:.3?}", m.rel_mae[3], m.rel_bias);
+    m.rel_mae[3]
 }
 
 /// Both models' `rel_mae` on `name`, printed; the fibre model must be at least twice as
-/// close to Mitsuba as the seed's.
-fn fibre_is_closer_than_seed(name: &str) -> f64 {
+/// close to Mitsuba as the seed's and within `bound`.
+fn fibre_is_closer_than_seed(name: &str, bound: f64) {
     let seed = interactive_rel_mae(name, "seed");
     let fibre = interactive_rel_mae(name, "fibre");
     eprintln!("{name}, interactive pipeline against Mitsuba: rel_mae seed {seed:.4}, fibre {fibre:.4}");
     assert!(fibre * 2.0 <= seed, "{name}: fibre {fibre} is not 2x closer than seed {seed}");
-    fibre
+    assert!(fibre < bound, "{name}: fibre rel_mae {fibre}, bound {bound}");
 }
 
+/// The bound, 0.25 (measured 0.059; seed 4.5).
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
-fn interactive_ball_is_closer_to_mitsuba_with_fibre_than_seed() {
-    let fibre = fibre_is_closer_than_seed("ball");
-    assert!(fibre < 0.25, "ball: fibre rel_mae {fibre}");
+fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_seed() {
+    fibre_is_closer_than_seed("ball", 0.25);
 }
 
+/// Measured 0.370 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
+/// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB):
+/// the lock is still a little dark down its middle and greyer than Mitsuba's. This pins
+/// what is reached, so that it does not slip back; the 0.25 is the ignored test
+/// below.
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
 fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
-    fibre_is_closer_than_seed("swatch");
+    fibre_is_closer_than_seed("swatch", 0.40);
 }
 
-/// The bound on the swatch. Measured: fibre 0.81 (seed 33.9; Mitsuba itself at
-/// 64 spp: 0.23): the sub-pixel lock comes out greyer and about 1.5x brighter than
-/// Mitsuba's (its uncoloured R lobe outweighs the coloured TRT and multiple scattering).
 #[test]
-#[ignore = "open: the fibre model's swatch is 0.81 from Mitsuba, not under 0.25 (the R lobe outweighs TRT and multiple scattering on a thin lock)"]
+#[ignore = "open: the fibre model's swatch is 0.37 from Mitsuba, not under 0.25 (darker down the lock's middle, greyer)"]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
-    let fibre = interactive_rel_mae("swatch", "fibre");
-    assert!(fibre < 0.25, "swatch: fibre rel_mae {fibre}");
+    fibre_is_closer_than_seed("swatch", 0.25);
 }

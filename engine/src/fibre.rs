@@ -16,16 +16,25 @@
 //!   `θ_d = (θ_o − θ_i)/2`; `cos φ` between `l` and `v` projected on the normal plane.
 //! - [F2] Longitudinal widths from `β_m` as pbrt-v4 maps roughness to variance:
 //!   `s = 0.726 β_m + 0.812 β_m² + 3.7 β_m²⁰` (a standard deviation in radians), `s_R = s`,
-//!   `s_TT = s/2`, `s_TRT = 2s`; lobes are Gaussians `M_p = g(s_p, θ_h − α_p)` with
-//!   `α_R = −2α` (the primary highlight towards the root), `α_TT = α`, `α_TRT = 4α`
-//!   (the coloured secondary towards the tip).
+//!   `s_TT = s/2`, `s_TRT = 2s`; lobes are Gaussians in `θ_i + θ_o = 2θ_h`,
+//!   `M_p = g(s_p, 2θ_h − α_p)`, as pbrt's `M_p` is for small variance (it peaks on the
+//!   specular cone `θ_o = −θ_i` and falls off with `cos(θ_i + θ_o)/v`), with `α_R = −2α`
+//!   (the primary highlight towards the root), `α_TT = α`, `α_TRT = 4α` (the coloured
+//!   secondary towards the tip). A Gaussian in `θ_h` itself (as this model first had it)
+//!   is twice as wide: on Mitsuba's swatch the highlight then failed to fall off down the
+//!   lock and it came out 1.5 times too bright.
 //! - [F3] Fresnel is Schlick's, `F(x) = f0 + (1 − f0)(1 − x)⁵`, `f0 = ((η − 1)/(η + 1))²`.
 //! - [F4] Azimuthal terms as Karis (2016) fits them: `N_R = ¼ cos(φ/2) F(√(½(1 + l·v)))`;
 //!   `η' = 1.19/cos θ_d + 0.36 cos θ_d`, `a = 1/η'`,
 //!   `h_TT = (1 + a(0.6 − 0.8 cos φ)) cos(φ/2)`,
 //!   `N_TT = (1 − F(cos θ_d √(1 − h_TT²)))² · exp(−σa · 2√(1 − h_TT² a²)/cos θ_t) ·
 //!   exp(−3.65 cos φ − 3.98)`; `N_TRT = (1 − F(½ cos θ_d))² F(½ cos θ_d) ·
-//!   exp(−σa · 4√(1 − ¾a²)/cos θ_t) · exp(17 cos φ − 16.78)`, with
+//!   exp(−σa · 4√(1 − ¾a²)/cos θ_t) · D_TRT(φ)`, where `D_TRT` (not Karis's
+//!   `exp(17 cos φ − 16.78)`, which is narrow, a fit for one roughness) is uniform over
+//!   TRT's caustic `|φ| ≤ 0.32` blurred by pbrt's logistic of the azimuthal roughness
+//!   `β_n` ([`trt_azimuth`]); with
+//!   Mitsuba's `β_n = 0.3` and a light 30° to the side of the eye, Karis's fit gave TRT a
+//!   seventh of its weight, and the lit swatch came out grey where Mitsuba's is brown. With
 //!   `cos θ_t = √(1 − (sin θ_d/η)²)`. The absorption path is per unit radius, like the
 //!   path tracer's `σa`.
 //! - [F5] Single scattering `f_s = (M_R N_R + M_TT N_TT + M_TRT N_TRT) / max(cos² θ_d, 0.2)`,
@@ -47,8 +56,8 @@
 //! - [F9] Ambient (a uniform environment): `ambient · (a_b + d_b A_b)`, the back-scattered
 //!   part (what goes forward is lost among the strands behind).
 //!
-//! The azimuthal roughness is not part of Karis's fit (its lobes have the width of
-//! `β_n ≈ 0.3`); it is accepted and ignored here.
+//! The azimuthal roughness widens only TRT here (R's width in φ is the cylinder's own,
+//! and TT matters for back light, where Karis's fit stays).
 
 use glam::Vec3;
 
@@ -77,6 +86,8 @@ pub struct FibreParams {
     /// Cuticle tilt in radians.
     pub tilt: f32,
     pub ior: f32,
+    /// Azimuthal roughness β_n in [0.01, 1]: the width of the TRT lobe in φ ([F4]).
+    pub azimuthal_roughness: f32,
 }
 
 impl FibreParams {
@@ -89,9 +100,33 @@ impl FibreParams {
             roughness: m.roughness.clamp(0.02, 1.0),
             tilt: m.tilt.to_radians(),
             ior: if m.ior.is_finite() && m.ior > 1.0 { m.ior } else { 1.55 },
+            azimuthal_roughness: if m.azimuthal_roughness.is_finite() {
+                m.azimuthal_roughness.clamp(0.01, 1.0)
+            } else {
+                0.3
+            },
         }
     }
 }
+
+/// The logistic distribution's cumulative function, of scale `s`.
+#[inline]
+fn logistic_cdf(x: f32, s: f32) -> f32 {
+    1.0 / (1.0 + (-x / s).exp())
+}
+
+/// [F4] TRT's azimuthal distribution: uniform over `|φ| <= TRT_CAUSTIC` (where TRT leaves
+/// a fibre of index 1.55, on the light's side) blurred by pbrt's logistic of scale
+/// `s = √(π/8) (0.265 β_n + 1.194 β_n² + 5.372 β_n²²)`, normalised over φ.
+#[inline]
+pub fn trt_azimuth(phi: f32, beta_n: f32) -> f32 {
+    let s = 0.626_657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * beta_n.powi(22));
+    (logistic_cdf(phi + TRT_CAUSTIC, s) - logistic_cdf(phi - TRT_CAUSTIC, s)) / (2.0 * TRT_CAUSTIC)
+}
+
+/// The largest azimuth TRT leaves a fibre at (index 1.55): `Φ(h) = 4 asin(h/η) − 2 asin h`
+/// is at most 0.32 over `h` in [−1, 1].
+const TRT_CAUSTIC: f32 = 0.32;
 
 #[inline]
 fn gaussian(s: f32, x: f32) -> f32 {
@@ -149,9 +184,9 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
     let cos_half_phi = (0.5 + 0.5 * cos_phi).max(0.0).sqrt();
     // [F2]
     let s = longitudinal_width(p.roughness);
-    let m_r = gaussian(s, theta_h + 2.0 * p.tilt);
-    let m_tt = gaussian(0.5 * s, theta_h - p.tilt);
-    let m_trt = gaussian(2.0 * s, theta_h - 4.0 * p.tilt);
+    let m_r = gaussian(s, 2.0 * theta_h + 2.0 * p.tilt);
+    let m_tt = gaussian(0.5 * s, 2.0 * theta_h - p.tilt);
+    let m_trt = gaussian(2.0 * s, 2.0 * theta_h - 4.0 * p.tilt);
     // [F3], [F4]
     let f0 = ((p.ior - 1.0) / (p.ior + 1.0)).powi(2);
     let n_r = 0.25 * cos_half_phi * schlick(f0, (0.5 + 0.5 * l.dot(v)).max(0.0).sqrt());
@@ -168,7 +203,7 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
     let n_trt = (1.0 - f_trt).powi(2)
         * f_trt
         * vexp(-p.sigma_a * (4.0 * (1.0 - 0.75 * a * a).max(0.0).sqrt() / cos_t))
-        * (17.0 * cos_phi - 16.78).exp();
+        * trt_azimuth(cos_phi.acos(), p.azimuthal_roughness);
     // [F5]
     let f_s = (Vec3::splat(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) / (cos_d * cos_d).max(0.2);
     let tr = transmittance.clamp(MIN_TRANSMITTANCE, 1.0);
@@ -179,7 +214,7 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
     let t_f = D_F * Vec3::new(a_f.x.powf(n), a_f.y.powf(n), a_f.z.powf(n));
     let spread = (2.0 * s * s + n * 0.25 * s * s).sqrt();
     // [F8]
-    let multiple = t_f * D_B * big_a_b * (gaussian(spread, theta_h) / (PI * cos_d.max(0.2)))
+    let multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * cos_d.max(0.2)))
         + (t_f - Vec3::splat(tr)).max(Vec3::ZERO) * (a_f + a_b) / (PI * PI);
     e * cos_i * (single + multiple)
 }
@@ -213,8 +248,8 @@ mod tests {
                 r(*a).total_cmp(&r(*b))
             })
             .unwrap();
-        // θ_h = θ_i/2 peaks at −2α: the light is towards the root.
-        assert!((best - (-4.0 * p.tilt)).abs() < 2f32.to_radians(), "{}", best.to_degrees());
+        // θ_i + θ_o = θ_i peaks at −2α: the light is towards the root.
+        assert!((best - (-2.0 * p.tilt)).abs() < 1f32.to_radians(), "{}", best.to_degrees());
     }
 
     #[test]

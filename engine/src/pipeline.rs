@@ -421,10 +421,16 @@ impl StrandLighting<'_> {
         if !self.shadows_on {
             return Some(LightSample { direction: l, colour, transmittance: 1.0 });
         }
-        let v: f32 = self.providers.iter().map(|s| s.visibility(li, p)).product::<f32>().max(self.min_transmittance);
+        // Where the hair in front lets nothing through at all (the maps' transmittance
+        // underflows behind a thick lock or the head) no light arrives, as for the seed:
+        // the shadow ray is not traced, which on the face demo is most of the points
+        // behind the head. Elsewhere a multiple-scattering model sees at least
+        // `min_transmittance`.
+        let v: f32 = self.providers.iter().map(|s| s.visibility(li, p)).product::<f32>();
         if v <= 0.0 {
             return None;
         }
+        let v = v.max(self.min_transmittance);
         if let Some(scene) = self.occluders {
             *shadow_rays += 1;
             if scene.occluded(&Ray { origin: p + l * offset, direction: l }, 0.0, d - 2.0 * offset) {

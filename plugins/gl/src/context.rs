@@ -290,7 +290,8 @@ impl GlContext {
     }
 }
 
-/// An offscreen framebuffer: RGBA8 colour and 32-bit float depth renderbuffers.
+/// An offscreen framebuffer: RGBA8 colour (linear, or sRGB-encoded, see
+/// [`Framebuffer::srgb`]) and 32-bit float depth renderbuffers.
 ///
 /// Depth uses the reversed, infinite-far projection of [`Projection`]: window depth `1` at
 /// the near plane, `0` at infinity, so the cleared value `0` is the engine's `INFINITY`.
@@ -301,6 +302,7 @@ pub struct Framebuffer<'c> {
     depth: u32,
     width: u32,
     height: u32,
+    srgb: bool,
     /// What [`Framebuffer::read_image`] reads into, kept from one frame to the next: fresh
     /// buffers of a frame's size cost a page fault per 4 KiB on every frame.
     readback: std::cell::RefCell<(Vec<[u8; 4]>, Vec<f32>)>,
@@ -316,10 +318,20 @@ impl<'c> Framebuffer<'c> {
     /// A `width` × `height` framebuffer, or a clear error when the size is past the
     /// context's limits or the device's memory.
     pub fn new(ctx: &'c GlContext, width: u32, height: u32) -> Result<Framebuffer<'c>> {
+        Framebuffer::with_encoding(ctx, width, height, false)
+    }
+
+    /// As [`Framebuffer::new`], with sRGB-encoded colour when `srgb`: blending still
+    /// happens on linear values (`GL_FRAMEBUFFER_SRGB` is on while it is bound), but the
+    /// eight bits are spent as a display spends them, so that dark radiance keeps its
+    /// levels (linear bytes round everything under 1/510 to black, most of a dimly lit
+    /// lock of hair) and [`Framebuffer::read_image`] decodes them back to linear.
+    pub fn with_encoding(ctx: &'c GlContext, width: u32, height: u32, srgb: bool) -> Result<Framebuffer<'c>> {
         ctx.check_size(width, height)?;
         ctx.make_current()?;
         ctx.check_error("earlier GL work")?;
-        let mut fb = Framebuffer { ctx, fbo: 0, colour: 0, depth: 0, width, height, readback: Default::default() };
+        let mut fb =
+            Framebuffer { ctx, fbo: 0, colour: 0, depth: 0, width, height, srgb, readback: Default::default() };
         // SAFETY: the context is current; every name written here is owned by `fb`, whose
         // Drop deletes them (deleting name 0 is ignored).
         unsafe {
@@ -327,7 +339,8 @@ impl<'c> Framebuffer<'c> {
             gl::GenRenderbuffers(1, &mut fb.colour);
             gl::GenRenderbuffers(1, &mut fb.depth);
             gl::BindRenderbuffer(gl::RENDERBUFFER, fb.colour);
-            gl::RenderbufferStorage(gl::RENDERBUFFER, gl::RGBA8, width as i32, height as i32);
+            let format = if srgb { gl::SRGB8_ALPHA8 } else { gl::RGBA8 };
+            gl::RenderbufferStorage(gl::RENDERBUFFER, format, width as i32, height as i32);
             gl::BindRenderbuffer(gl::RENDERBUFFER, fb.depth);
             gl::RenderbufferStorage(gl::RENDERBUFFER, gl::DEPTH_COMPONENT32F, width as i32, height as i32);
             gl::BindRenderbuffer(gl::RENDERBUFFER, 0);
@@ -364,8 +377,18 @@ impl<'c> Framebuffer<'c> {
         unsafe {
             gl::BindFramebuffer(gl::FRAMEBUFFER, self.fbo);
             gl::Viewport(0, 0, self.width as i32, self.height as i32);
+            if self.srgb {
+                gl::Enable(gl::FRAMEBUFFER_SRGB);
+            } else {
+                gl::Disable(gl::FRAMEBUFFER_SRGB);
+            }
         }
         Ok(())
+    }
+
+    /// Whether colour is stored sRGB-encoded.
+    pub fn srgb(&self) -> bool {
+        self.srgb
     }
 
     /// Clears colour to `rgba` and depth to `0` (infinitely far, see [`Framebuffer`]).
@@ -395,8 +418,10 @@ impl<'c> Framebuffer<'c> {
         let (w, h) = (self.width as usize, self.height as usize);
         raw.resize(w * h, [0; 4]);
         // SAFETY: the context is current; `raw` holds w·h RGBA8 pixels, tightly packed
-        // (PACK_ALIGNMENT 4 suits 4-byte pixels).
+        // (PACK_ALIGNMENT 4 suits 4-byte pixels). The bytes are read as stored (sRGB
+        // ones are decoded by `read_image`).
         unsafe {
+            gl::Disable(gl::FRAMEBUFFER_SRGB);
             gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
             gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
             gl::ReadPixels(0, 0, w as i32, h as i32, gl::RGBA, gl::UNSIGNED_BYTE, raw.as_mut_ptr().cast());
@@ -425,7 +450,8 @@ impl<'c> Framebuffer<'c> {
         self.ctx.check_error("reading depth back")
     }
 
-    /// Colour and depth as an engine [`Image`]: colour `byte / 255` (linear, as stored),
+    /// Colour and depth as an engine [`Image`]: colour `byte / 255` (linear, as stored;
+    /// decoded from sRGB when the framebuffer stores it so),
     /// depth converted back to the distance along each pixel's primary ray (unit
     /// direction) for `camera` and the `near` plane used to draw, `INFINITY` where the
     /// depth is still the cleared value.
@@ -440,11 +466,25 @@ impl<'c> Framebuffer<'c> {
         // Rows are flipped as they are converted (GL's row 0 is the bottom), one pass over
         // each buffer and no flipped copies.
         let w = self.width as usize;
+        let decode: [f32; 256] = std::array::from_fn(|b| {
+            let v = b as f32 / 255.0;
+            if !self.srgb {
+                v
+            } else if v <= 0.04045 {
+                v / 12.92
+            } else {
+                ((v + 0.055) / 1.055).powf(2.4)
+            }
+        });
         let rows = image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w));
         rows.zip(rgba.par_chunks(w).rev().zip(window.par_chunks(w).rev())).enumerate().for_each(
             |(y, ((colour, depth), (rgba, window)))| {
                 for (c, p) in colour.iter_mut().zip(rgba) {
-                    *c = grsh_engine::glam::Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32) / 255.0;
+                    *c = grsh_engine::glam::Vec3::new(
+                        decode[p[0] as usize],
+                        decode[p[1] as usize],
+                        decode[p[2] as usize],
+                    );
                 }
                 for (x, (d, &win)) in depth.iter_mut().zip(window).enumerate() {
                     *d = projection.engine_depth(win, x as u32, y as u32);

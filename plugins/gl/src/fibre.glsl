@@ -16,8 +16,9 @@ uniform int light_count;
 uniform vec3 light_position[4];
 uniform vec3 light_colour[4];
 uniform vec3 light_falloff[4];
-// Per material: longitudinal roughness, tilt (radians), index of refraction.
-uniform vec3 material[16];
+// Per material: longitudinal roughness, tilt (radians), index of refraction, azimuthal
+// roughness.
+uniform vec4 material[16];
 
 const float PI = 3.14159265358979;
 const float STRAND_OPACITY = 0.5;
@@ -25,7 +26,8 @@ const float MIN_TRANSMITTANCE = 1.0 / 256.0;
 const float D_F = 0.7;
 const float D_B = 0.7;
 
-vec3 P(uint i) { return vec3(pos[3u * i], pos[3u * i + 1u], pos[3u * i + 2u]); }
+// The points buffer starts with one unused point (see `RibbonDrawer::upload_strands`).
+vec3 P(uint i) { uint k = 3u * (i + 1u); return vec3(pos[k], pos[k + 1u], pos[k + 2u]); }
 
 float gaussian(float s, float x) { return exp(-x * x / (2.0 * s * s)) / (s * sqrt(2.0 * PI)); }
 
@@ -46,8 +48,18 @@ void attenuations(vec3 sigma_a, float ior, out vec3 a_f, out vec3 a_b, out vec3 
     big_a_b = min(a_b * af2 / one + a_b * a_b * a_b * af2 / (one * one * one), vec3(1.0));
 }
 
+float logistic_cdf(float x, float s) { return 1.0 / (1.0 + exp(-x / s)); }
+
+// [F4] TRT's azimuthal distribution (`trt_azimuth` in engine/src/fibre.rs).
+float trt_azimuth(float phi, float beta_n) {
+    float s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow(beta_n, 22.0));
+    const float c = 0.32;
+    return (logistic_cdf(phi + c, s) - logistic_cdf(phi - c, s)) / (2.0 * c);
+}
+
 // [F1] … [F8]
-vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, vec3 t, vec3 v, vec3 l, vec3 e, float tr_in) {
+vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n, vec3 a_f, vec3 a_b, vec3 big_a_b, vec3 t, vec3 v,
+              vec3 l, vec3 e, float tr_in) {
     float sin_i = clamp(dot(t, l), -1.0, 1.0);
     float sin_o = clamp(dot(t, v), -1.0, 1.0);
     float cos_i = sqrt(max(1.0 - sin_i * sin_i, 0.0));
@@ -63,9 +75,9 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, vec3 t, vec3
     float cos_half_phi = sqrt(max(0.5 + 0.5 * cos_phi, 0.0));
     // [F2]
     float s = longitudinal_width(roughness);
-    float m_r = gaussian(s, theta_h + 2.0 * tilt);
-    float m_tt = gaussian(0.5 * s, theta_h - tilt);
-    float m_trt = gaussian(2.0 * s, theta_h - 4.0 * tilt);
+    float m_r = gaussian(s, 2.0 * theta_h + 2.0 * tilt);
+    float m_tt = gaussian(0.5 * s, 2.0 * theta_h - tilt);
+    float m_trt = gaussian(2.0 * s, 2.0 * theta_h - 4.0 * tilt);
     // [F3], [F4]
     float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
     float n_r = 0.25 * cos_half_phi * schlick(f0, sqrt(max(0.5 + 0.5 * dot(l, v), 0.0)));
@@ -79,30 +91,30 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, vec3 t, vec3
         * exp(-3.65 * cos_phi - 3.98);
     float f_trt = schlick(f0, 0.5 * cos_d);
     vec3 n_trt = (1.0 - f_trt) * (1.0 - f_trt) * f_trt
-        * exp(-sigma_a * (4.0 * sqrt(max(1.0 - 0.75 * a * a, 0.0)) / cos_t)) * exp(17.0 * cos_phi - 16.78);
+        * exp(-sigma_a * (4.0 * sqrt(max(1.0 - 0.75 * a * a, 0.0)) / cos_t)) * trt_azimuth(acos(cos_phi), beta_n);
     // [F5]
     vec3 f_s = (vec3(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) / max(cos_d * cos_d, 0.2);
     float tr = clamp(tr_in, MIN_TRANSMITTANCE, 1.0);
     vec3 single = f_s * tr;
-    // [F6], [F7]
-    vec3 a_f, a_b, big_a_b;
-    attenuations(sigma_a, ior, a_f, a_b, big_a_b);
+    // [F6] (computed once per point by the caller), [F7]
     float n = log(tr) / log(1.0 - STRAND_OPACITY);
     vec3 t_f = D_F * pow(a_f, vec3(n));
     float spread = sqrt(2.0 * s * s + n * 0.25 * s * s);
     // [F8]
-    vec3 multiple = t_f * D_B * big_a_b * (gaussian(spread, theta_h) / (PI * max(cos_d, 0.2)))
+    vec3 multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * max(cos_d, 0.2)))
         + max(t_f - vec3(tr), vec3(0.0)) * (a_f + a_b) / (PI * PI);
     return e * cos_i * (single + multiple);
 }
 
 void main() {
-    uint i = gl_GlobalInvocationID.x;
+    // Rows of at most 65535 groups (the least GL_MAX_COMPUTE_WORK_GROUP_COUNT a GL
+    // gives): six heads of hair are more than 65535 x 64 points.
+    uint i = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * 64u;
     if (i >= point_count) {
         return;
     }
     uint word = point_material[i];
-    vec3 m = material[word & 0xffffu];
+    vec4 m = material[word & 0xffffu];
     bool last = (word & 0x80000000u) != 0u;
     vec3 p = P(i);
     vec3 t = normalize(last ? p - P(i - 1u) : P(i + 1u) - p);
@@ -123,7 +135,7 @@ void main() {
         vec3 f = light_falloff[k];
         float denom = f.x + f.y * d + f.z * d * d;
         vec3 e = denom > 1e-12 ? light_colour[k] / denom : vec3(0.0);
-        c += radiance(sigma_a, m.x, m.y, m.z, t, v, to_light / d, e, float(b - 1u) / 254.0);
+        c += radiance(sigma_a, m.x, m.y, m.z, m.w, a_f, a_b, big_a_b, t, v, to_light / d, e, float(b - 1u) / 254.0);
     }
     shaded[i] = vec4(c, sigma_alpha[i].a);
 }

@@ -47,6 +47,9 @@ pub struct HairTimings {
     pub upload_seconds: f64,
     /// Drawing the background and the lines, until the GL finished (`glFinish`).
     pub draw_seconds: f64,
+    /// Shading strand points on the GPU (the fibre model), until the GL finished; 0
+    /// when the strands came shaded.
+    pub shade_seconds: f64,
     /// `glReadPixels` of colour and depth and their conversion to an engine image.
     pub readback_seconds: f64,
     /// Segments drawn.
@@ -55,7 +58,7 @@ pub struct HairTimings {
 
 impl HairTimings {
     pub fn total_seconds(&self) -> f64 {
-        self.sort_seconds + self.upload_seconds + self.draw_seconds + self.readback_seconds
+        self.sort_seconds + self.upload_seconds + self.shade_seconds + self.draw_seconds + self.readback_seconds
     }
 
     /// Segments drawn per second of drawing.
@@ -113,9 +116,9 @@ void main() {
 /// `gl_VertexID` alone (six vertices, two triangles, per segment), reading the points,
 /// colours, radii and the sorted segment list from storage buffers, so that the upload is
 /// the strands themselves plus one index per segment rather than CPU-side quads. The
-/// ribbon is the projected diameter wide, at least one pixel, plus half a pixel each side
-/// for the edge filter; a strand thinner than a pixel keeps one pixel and scales its
-/// alpha by its true width, so it covers the right fraction of the pixels it crosses.
+/// ribbon is the projected diameter wide (at least a pixel) plus half a pixel each side
+/// for the edge filter (see `COVERAGE`), so a strand thinner than a pixel covers the
+/// right fraction of the pixels it crosses. Used when some strands are too wide for the wide lines.
 const RIBBON_VS: &str = r#"#version 450 core
 layout(std430, binding = 0) readonly buffer Points { float pos[]; };
 layout(std430, binding = 1) readonly buffer Colours { vec4 col[]; };
@@ -128,8 +131,8 @@ uniform float opaque;
 out vec4 v_colour;
 noperspective out float v_across;
 noperspective out float v_half;
-noperspective out float v_cover;
-vec3 P(uint i) { return vec3(pos[3u * i], pos[3u * i + 1u], pos[3u * i + 2u]); }
+// The points buffer starts with one unused point (see `RibbonDrawer::upload_strands`).
+vec3 P(uint i) { uint k = 3u * (i + 1u); return vec3(pos[k], pos[k + 1u], pos[k + 2u]); }
 void main() {
     uint s = uint(gl_VertexID) / 6u;
     uint c = uint(gl_VertexID) % 6u;
@@ -143,8 +146,7 @@ void main() {
     vec4 me = end == 1u ? b : a;
     v_colour = vec4(col[i].rgb, mix(col[i].a, 1.0, opaque));
     v_across = 0.0;
-    v_half = 0.5;
-    v_cover = 0.0;
+    v_half = 0.0;
     // A segment reaching behind the eye is left out (the lines were clipped; hair that
     // close to the eye is rare and would be a blur of one strand).
     if (a.w <= 1e-6 || b.w <= 1e-6) {
@@ -156,12 +158,10 @@ void main() {
     vec2 dir = len > 1e-6 ? d / len : vec2(1.0, 0.0);
     vec2 nrm = vec2(-dir.y, dir.x);
     float width = 2.0 * rad[i] * pixels_per_unit / me.w;
-    float drawn = max(width, 1.0);
-    float extent = 0.5 * drawn + 0.5;
+    float extent = 0.5 * max(width, 1.0) + 0.5;
     gl_Position = me + vec4(nrm * (side * extent) * 2.0 / viewport * me.w, 0.0, 0.0);
     v_across = side * extent;
-    v_half = 0.5 * drawn;
-    v_cover = min(width, 1.0);
+    v_half = 0.5 * width;
 }
 "#;
 
@@ -173,13 +173,102 @@ const RIBBON_FS: &str = r#"#version 450 core
 in vec4 v_colour;
 noperspective in float v_across;
 noperspective in float v_half;
-noperspective in float v_cover;
 out vec4 frag;
+COVERAGE
 void main() {
-    float coverage = clamp(v_half + 0.5 - abs(v_across), 0.0, 1.0) * v_cover;
+    float coverage = covered(v_across, v_half);
+    // Nothing covered writes nothing (opaque strands write depth).
+    if (coverage <= 0.0) {
+        discard;
+    }
     frag = vec4(v_colour.rgb, v_colour.a * coverage);
 }
 "#;
+
+/// Strands with width as wide `GL_LINES` over the shared points, the cheaper way to draw
+/// the same coverage as the ribbons when every strand is at most a few pixels wide: one
+/// line primitive and two shared vertices per segment, where a ribbon is two triangles and
+/// six vertices (on llvmpipe the ribbons made the face demo's draw three times slower than
+/// the seed's lines). The line is drawn wide enough (`glLineWidth`, the same for the whole
+/// frame) to hold nearly every strand's filtered footprint, and the fragment shader keeps
+/// only the coverage (`COVERAGE`). A non-smooth wide line spans its width along the minor
+/// axis (in the column of an x-major line), so the coverage is measured along that axis
+/// too: the strand's width there is its projected diameter over the cosine of its angle
+/// to the major axis, and its box-filtered coverage of the column's pixels sums to that,
+/// the strand's area in the column, at any sub-pixel position. The centre line reaches the fragments as
+/// the provoking (second) vertex's flat outputs, computed there from the segment's two
+/// points; attribute 0 is the previous point (the points buffer read one point earlier).
+const AA_LINE_VS: &str = r#"#version 450 core
+layout(location = 0) in vec3 previous;
+layout(location = 1) in vec3 position;
+layout(location = 2) in vec4 colour;
+layout(location = 3) in float radius;
+uniform mat4 clip_from_world;
+uniform vec2 viewport;
+uniform float pixels_per_unit;
+uniform float opaque;
+out vec4 v_colour;
+noperspective out float v_half;
+flat out vec2 v_origin;
+flat out vec2 v_normal;
+void main() {
+    vec4 a = clip_from_world * vec4(previous, 1.0);
+    vec4 b = clip_from_world * vec4(position, 1.0);
+    gl_Position = b;
+    v_colour = vec4(colour.rgb, mix(colour.a, 1.0, opaque));
+    float width = b.w > 1e-6 ? 2.0 * radius * pixels_per_unit / b.w : 0.0;
+    v_half = 0.5 * width;
+    // The previous point behind the eye: its direction from the part in front.
+    if (a.w < 1e-6 && b.w > 1e-6) {
+        a = mix(a, b, (1e-6 - a.w) / (b.w - a.w));
+    }
+    vec2 sa = (a.xy / max(a.w, 1e-6) * 0.5 + 0.5) * viewport;
+    vec2 sb = (b.xy / max(b.w, 1e-6) * 0.5 + 0.5) * viewport;
+    vec2 d = sb - sa;
+    float len = length(d);
+    vec2 dir = len > 1e-6 ? d / len : vec2(1.0, 0.0);
+    v_origin = sb;
+    v_normal = vec2(-dir.y, dir.x);
+}
+"#;
+
+const AA_LINE_FS: &str = r#"#version 450 core
+in vec4 v_colour;
+noperspective in float v_half;
+flat in vec2 v_origin;
+flat in vec2 v_normal;
+out vec4 frag;
+COVERAGE
+void main() {
+    // Distance and half width along the minor axis: the perpendicular ones over the
+    // cosine of the angle to the major axis (the normal's larger component).
+    float minor = max(abs(v_normal.x), abs(v_normal.y));
+    float across = dot(gl_FragCoord.xy - v_origin, v_normal) / minor;
+    float coverage = covered(across, v_half / minor);
+    if (coverage <= 0.0) {
+        discard;
+    }
+    frag = vec4(v_colour.rgb, v_colour.a * coverage);
+}
+"#;
+
+/// The widest `glLineWidth` the wide-line path uses; a frame whose strands need wider
+/// lines is drawn as ribbons, whose fragments follow each strand's own width instead of
+/// the widest one's.
+const MAX_AA_LINE_WIDTH: f32 = 8.0;
+
+/// The coverage of a pixel whose centre lies `d` pixels from a strand's centre line, the
+/// strand `half_width` pixels wide each side: the overlap of the pixel's one-pixel box
+/// across the line with the strand drawn at least one pixel wide, scaled by the strand's
+/// width where it is thinner. It sums to the strand's width over the pixels across it
+/// wherever the centre falls, so strands thinner than a pixel fade with their width
+/// rather than vanish; and because a thin strand is spread as a one-pixel tent, the
+/// centroid of a column follows the centre line exactly (the strand's own narrower box
+/// would move it in steps of up to a quarter pixel for a half-pixel strand, which
+/// `plugins/gl/tests/ribbons.rs` checks). Zero beyond `max(half_width, 0.5) + 0.5`.
+const COVERAGE: &str = r#"float covered(float d, float half_width) {
+    return clamp(max(half_width, 0.5) + 0.5 - abs(d), 0.0, 1.0) * min(2.0 * half_width, 1.0);
+}"#;
 
 /// A triangle that covers the viewport, from `gl_VertexID` alone.
 pub(crate) const FULLSCREEN_VS: &str = r#"#version 450 core
@@ -349,24 +438,83 @@ const ORDER: usize = 3;
 const MATERIALS: usize = 4;
 const TRANSMITTANCE: usize = 5;
 const SHADED: usize = 6;
+/// Not a storage buffer: the segments' index pairs for the wide lines.
+const INDICES: usize = 7;
 
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
 pub(crate) struct RibbonDrawer<'c> {
     ctx: &'c GlContext,
     program: Program<'c>,
+    lines: Program<'c>,
     fibre: Program<'c>,
     buffers: Buffers<'c>,
+    /// The widest line the GL draws.
+    max_line_width: f32,
+}
+
+/// How strands with width are drawn this frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum WidthDrawing {
+    /// Wide `GL_LINES` this many pixels wide.
+    Lines(f32),
+    /// Ribbons of two triangles per segment.
+    Ribbons,
 }
 
 impl<'c> RibbonDrawer<'c> {
     pub fn new(ctx: &'c GlContext) -> Result<RibbonDrawer<'c>> {
+        let mut range = [1.0f32; 2];
+        let program = Program::new(ctx, "hair ribbon", RIBBON_VS, &RIBBON_FS.replace("COVERAGE", COVERAGE))?;
+        // SAFETY: the context is current (Program::new made it so); two floats are written.
+        unsafe { gl::GetFloatv(gl::ALIASED_LINE_WIDTH_RANGE, range.as_mut_ptr()) };
         Ok(RibbonDrawer {
             ctx,
-            program: Program::new(ctx, "hair ribbon", RIBBON_VS, RIBBON_FS)?,
+            program,
+            lines: Program::new(ctx, "hair wide line", AA_LINE_VS, &AA_LINE_FS.replace("COVERAGE", COVERAGE))?,
             fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
-            buffers: Buffers::new(ctx, 7)?,
+            buffers: Buffers::new(ctx, 8)?,
+            max_line_width: range[1],
         })
+    }
+
+    /// Wide lines when the strands fit in a line of at most [`MAX_AA_LINE_WIDTH`]
+    /// pixels, else ribbons. The line holds a strand `w` pixels wide along the minor axis
+    /// when it is `1 + max(w, 1)` wide (the edge filter's half pixel each side of a strand
+    /// drawn at least a pixel wide, see `COVERAGE`). The width is set
+    /// by the 99th percentile of the points' projected diameters (of at most 4096 of
+    /// them), not the widest: one strand by the eye would otherwise widen every line of
+    /// the frame; the few wider ones lose the outer edge of their filter. The angle is
+    /// not counted either (a diagonal strand is wider along the minor axis by up to
+    /// sqrt 2), for the same reason.
+    pub fn choose(&self, strands: &HairStrands, projection: &Projection) -> WidthDrawing {
+        let m = projection.clip_from_world();
+        let row_w = Vec3::new(m.x_axis.w, m.y_axis.w, m.z_axis.w);
+        let w0 = m.w_axis.w;
+        let ppu = projection.pixels_per_unit();
+        let step = (strands.points.len() / 4096).max(1);
+        let mut widths: Vec<f32> = strands
+            .points
+            .iter()
+            .zip(&strands.radii)
+            .step_by(step)
+            .map(|(p, &r)| {
+                let w = row_w.dot(*p) + w0;
+                if w > 1e-6 {
+                    2.0 * r * ppu / w
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        widths.sort_by(f32::total_cmp);
+        let typical = widths.get(widths.len() * 99 / 100).copied().unwrap_or(0.0);
+        let line = (1.0 + typical.max(1.0)).ceil();
+        if line <= MAX_AA_LINE_WIDTH.min(self.max_line_width) {
+            WidthDrawing::Lines(line)
+        } else {
+            WidthDrawing::Ribbons
+        }
     }
 
     fn upload<T>(&self, binding: usize, data: &[T]) {
@@ -384,13 +532,41 @@ impl<'c> RibbonDrawer<'c> {
         }
     }
 
-    /// Hands the strands and the segment order to the GL.
-    pub fn upload_strands(&self, strands: &HairStrands, order: &[u32]) -> Result<()> {
+    /// Hands the strands and the segment order to the GL. The points buffer starts with
+    /// one unused point, so that the wide lines can read each vertex's previous point as
+    /// an attribute of the same buffer twelve bytes earlier; every shader here reads point
+    /// `i` at `i + 1`.
+    pub fn upload_strands(&self, strands: &HairStrands, order: &[u32], how: WidthDrawing) -> Result<()> {
         self.ctx.make_current()?;
-        self.upload(POINTS, &strands.points);
+        let bytes = size_of_val(strands.points.as_slice());
+        // SAFETY: the context is current; the buffer gets room for the prefix and the
+        // points before the points are copied after the prefix.
+        unsafe {
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[POINTS]);
+            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (bytes + 12) as isize, std::ptr::null(), gl::STREAM_DRAW);
+            gl::BufferSubData(gl::SHADER_STORAGE_BUFFER, 0, 12, [0.0f32; 3].as_ptr().cast());
+            gl::BufferSubData(gl::SHADER_STORAGE_BUFFER, 12, bytes as isize, strands.points.as_ptr().cast());
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, POINTS as u32, self.buffers.buffers[POINTS]);
+        }
         self.upload(COLOURS, &strands.colours);
         self.upload(RADII, &strands.radii);
-        self.upload(ORDER, order);
+        match how {
+            WidthDrawing::Ribbons => self.upload(ORDER, order),
+            WidthDrawing::Lines(_) => {
+                let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
+                // SAFETY: as in `upload`; the index buffer is bound to the VAO when drawn.
+                unsafe {
+                    gl::BindBuffer(gl::ARRAY_BUFFER, self.buffers.buffers[INDICES]);
+                    gl::BufferData(
+                        gl::ARRAY_BUFFER,
+                        size_of_val(indices.as_slice()).max(4) as isize,
+                        indices.as_ptr().cast(),
+                        gl::STREAM_DRAW,
+                    );
+                    gl::BindBuffer(gl::ARRAY_BUFFER, 0);
+                }
+            }
+        }
         if let Some(g) = &strands.gpu {
             self.upload(MATERIALS, &g.point_material);
             self.upload(TRANSMITTANCE, &g.transmittance);
@@ -416,9 +592,9 @@ impl<'c> RibbonDrawer<'c> {
             col[k] = l.colour.to_array();
             fall[k] = l.falloff;
         }
-        let mut mats = [[0.0f32; 3]; MAX_GPU_MATERIALS];
+        let mut mats = [[0.0f32; 4]; MAX_GPU_MATERIALS];
         for (k, m) in g.materials.iter().enumerate().take(MAX_GPU_MATERIALS) {
-            mats[k] = [m.roughness, m.tilt, m.ior];
+            mats[k] = [m.roughness, m.tilt, m.ior, m.azimuthal_roughness];
         }
         // SAFETY: the context is current; the arrays outlive the calls; the shaded buffer
         // gets n vec4s before the dispatch writes them.
@@ -434,14 +610,81 @@ impl<'c> RibbonDrawer<'c> {
             gl::Uniform3fv(p.uniform("light_position"), MAX_GPU_LIGHTS as i32, pos.as_ptr().cast());
             gl::Uniform3fv(p.uniform("light_colour"), MAX_GPU_LIGHTS as i32, col.as_ptr().cast());
             gl::Uniform3fv(p.uniform("light_falloff"), MAX_GPU_LIGHTS as i32, fall.as_ptr().cast());
-            gl::Uniform3fv(p.uniform("material"), MAX_GPU_MATERIALS as i32, mats.as_ptr().cast());
-            gl::DispatchCompute(n.div_ceil(64) as u32, 1, 1);
-            gl::MemoryBarrier(gl::SHADER_STORAGE_BARRIER_BIT);
+            gl::Uniform4fv(p.uniform("material"), MAX_GPU_MATERIALS as i32, mats.as_ptr().cast());
+            let groups = n.div_ceil(64).max(1);
+            let row = groups.min(65535);
+            gl::DispatchCompute(row as u32, groups.div_ceil(row) as u32, 1);
+            gl::MemoryBarrier(gl::SHADER_STORAGE_BARRIER_BIT | gl::VERTEX_ATTRIB_ARRAY_BARRIER_BIT);
             gl::UseProgram(0);
             // The ribbons read the shaded colours where they read colours.
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, COLOURS as u32, self.buffers.buffers[SHADED]);
         }
         self.ctx.check_error("shading hair on the GPU")
+    }
+
+    /// Draws `segments` sorted segments as wide lines, with the colours `shade` wrote
+    /// when `shaded`.
+    pub fn draw_lines(
+        &self,
+        projection: &Projection,
+        blend: Blend,
+        segments: usize,
+        width: f32,
+        shaded: bool,
+    ) -> Result<()> {
+        self.ctx.make_current()?;
+        let p = &self.lines;
+        let (w, h) = projection.size();
+        let b = &self.buffers.buffers;
+        let colours = if shaded { b[SHADED] } else { b[COLOURS] };
+        // SAFETY: the context is current; the attributes read the uploaded buffers (the
+        // points with their one-point prefix, so `previous` at vertex i is point i - 1 and
+        // `position` point i), and the index buffer holds `2 * segments` indices of points.
+        unsafe {
+            common_state();
+            gl::UseProgram(p.id);
+            gl::UniformMatrix4fv(
+                p.uniform("clip_from_world"),
+                1,
+                gl::FALSE,
+                projection.clip_from_world().to_cols_array().as_ptr(),
+            );
+            gl::Uniform2f(p.uniform("viewport"), w as f32, h as f32);
+            gl::Uniform1f(p.uniform("pixels_per_unit"), projection.pixels_per_unit());
+            gl::BindVertexArray(self.buffers.vao);
+            gl::BindBuffer(gl::ARRAY_BUFFER, b[POINTS]);
+            gl::VertexAttribPointer(0, 3, gl::FLOAT, gl::FALSE, 12, std::ptr::null());
+            gl::VertexAttribPointer(1, 3, gl::FLOAT, gl::FALSE, 12, 12 as *const _);
+            gl::BindBuffer(gl::ARRAY_BUFFER, colours);
+            gl::VertexAttribPointer(2, 4, gl::FLOAT, gl::FALSE, 16, std::ptr::null());
+            gl::BindBuffer(gl::ARRAY_BUFFER, b[RADII]);
+            gl::VertexAttribPointer(3, 1, gl::FLOAT, gl::FALSE, 4, std::ptr::null());
+            gl::BindBuffer(gl::ARRAY_BUFFER, 0);
+            for a in 0..4 {
+                gl::EnableVertexAttribArray(a);
+            }
+            gl::BindBuffer(gl::ELEMENT_ARRAY_BUFFER, b[INDICES]);
+            gl::Enable(gl::DEPTH_TEST);
+            gl::DepthFunc(gl::GREATER);
+            gl::Enable(gl::BLEND);
+            gl::BlendEquation(gl::FUNC_ADD);
+            gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
+            let opaque = blend == Blend::Opaque;
+            gl::Uniform1f(p.uniform("opaque"), if opaque { 1.0 } else { 0.0 });
+            gl::DepthMask(if opaque { gl::TRUE } else { gl::FALSE });
+            gl::ProvokingVertex(gl::LAST_VERTEX_CONVENTION);
+            gl::LineWidth(width);
+            gl::DrawElements(gl::LINES, (2 * segments) as i32, gl::UNSIGNED_INT, std::ptr::null());
+            gl::LineWidth(1.0);
+            for a in 0..4 {
+                gl::DisableVertexAttribArray(a);
+            }
+            gl::BindVertexArray(0);
+            gl::UseProgram(0);
+            gl::Disable(gl::BLEND);
+            gl::DepthMask(gl::TRUE);
+        }
+        self.ctx.check_error("drawing hair as wide lines")
     }
 
     /// Draws `segments` sorted segments as ribbons.
@@ -685,9 +928,13 @@ impl<'c> HairPass<'c> {
         if !(self.near > 0.0 && self.near.is_finite()) {
             return Err(backend_error(format!("the near plane must be a positive distance, got {}", self.near)));
         }
-        if !matches!(&self.framebuffer, Some(f) if f.width() == w && f.height() == h) {
+        // Strands shaded on the GPU are radiance, written sRGB-encoded in the end: their
+        // framebuffer stores them so too, which keeps the dark levels (see
+        // `Framebuffer::with_encoding`).
+        let srgb = input.strands.gpu.is_some();
+        if !matches!(&self.framebuffer, Some(f) if f.width() == w && f.height() == h && f.srgb() == srgb) {
             self.framebuffer = None;
-            self.framebuffer = Some(Framebuffer::new(self.ctx, w, h)?);
+            self.framebuffer = Some(Framebuffer::with_encoding(self.ctx, w, h, srgb)?);
         }
         let projection = Projection::new(&input.camera, w, h, self.near);
         let clip_from_world = projection.clip_from_world();
@@ -703,8 +950,9 @@ impl<'c> HairPass<'c> {
         // directly; without, the seed's index pairs for GL_LINES.
         let t = Instant::now();
         let ribbons = !strands.radii.is_empty();
+        let how = if ribbons { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
         if ribbons {
-            self.ribbons.upload_strands(strands, &order)?;
+            self.ribbons.upload_strands(strands, &order, how)?;
         } else {
             self.lines.upload_vertices(&strands.points, &strands.colours)?;
             let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
@@ -726,13 +974,24 @@ impl<'c> HairPass<'c> {
         }
         let blend = if self.blend { Blend::Alpha } else { Blend::Opaque };
         if ribbons {
-            self.ribbons.shade(strands)?;
-            self.ribbons.draw(&projection, blend, order.len())?;
+            if strands.gpu.is_some() {
+                self.ctx.finish()?;
+                let s = Instant::now();
+                self.ribbons.shade(strands)?;
+                self.ctx.finish()?;
+                timings.shade_seconds = s.elapsed().as_secs_f64();
+            }
+            match how {
+                WidthDrawing::Lines(width) => {
+                    self.ribbons.draw_lines(&projection, blend, order.len(), width, strands.gpu.is_some())?
+                }
+                WidthDrawing::Ribbons => self.ribbons.draw(&projection, blend, order.len())?,
+            }
         } else {
             self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?;
         }
         self.ctx.finish()?;
-        timings.draw_seconds = t.elapsed().as_secs_f64();
+        timings.draw_seconds = t.elapsed().as_secs_f64() - timings.shade_seconds;
 
         // Read back.
         let t = Instant::now();

@@ -13,8 +13,9 @@
 //!   writes off and `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` blending, over an optional
 //!   background image whose colour *and depth* are loaded first, so hair behind opaque
 //!   geometry is hidden. `blend = false` is the seed's `NO_PIXEL_BLEND`: opaque lines.
-//!   Strands that come with radii (every composited frame's) are drawn instead as
-//!   anti-aliased ribbons with their projected width, expanded in the vertex shader, and
+//!   Strands that come with radii (every composited frame's) are drawn instead with
+//!   their projected width and box-filtered coverage, as wide `GL_LINES` (or, for strands
+//!   wider than a few pixels, as ribbons expanded in the vertex shader), and
 //!   when they come with GPU shading inputs they are first shaded per point by the
 //!   [`FibreShader`]'s compute shader (`fibre.glsl`).
 //! - [`PreviewRenderer`] (renderer `"gl-preview"`) and [`GlPlugin`] (plugin `"gl"`), which
@@ -92,7 +93,7 @@ impl StrandCompositor for GlCompositor {
         "gl-hair"
     }
     fn summary(&self) -> &str {
-        "the seed's pixel blending on OpenGL: segments sorted back to front as anti-aliased ribbons as wide as the strands, alpha-blended over the image, hidden by nearer surfaces; runs the fibre shader on the GPU"
+        "the seed's pixel blending on OpenGL: segments sorted back to front, anti-aliased and as wide as the strands, alpha-blended over the image, hidden by nearer surfaces; runs the fibre shader on the GPU"
     }
 
     fn gpu_models(&self) -> &[&str] {
@@ -119,6 +120,7 @@ impl StrandCompositor for GlCompositor {
                 ("gl context", context_seconds),
                 ("sort", t.sort_seconds),
                 ("upload", t.upload_seconds),
+                ("gpu shading", t.shade_seconds),
                 ("draw", t.draw_seconds),
                 ("readback", t.readback_seconds),
             ],

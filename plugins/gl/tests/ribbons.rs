@@ -190,8 +190,9 @@ fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
             }),
         };
         let want = FibreShader.shade(&point, ambient, &mut samples.into_iter());
+        // The hair framebuffer is sRGB-encoded, so 8 bits resolve these to about 1 %.
         assert!(
-            want.max_element() < 1.0 && want.min_element() > 0.01,
+            want.max_element() < 1.0 && want.min_element() > 0.005,
             "keep the test in 8-bit range: {want} (GPU {got})"
         );
         assert!(
