@@ -120,8 +120,15 @@ fn mean(p: &Png) -> f64 {
 fn deep_opacity_shadows_are_fractional_and_show_no_comb_where_the_shadow_cube_does() {
     let frequency = 1.0 / texel_pixels();
     let lit = render("lit", false, "");
-    let deep = render("deep", true, &format!("resolution = {RES}"));
-    let cube = render("cube", true, &format!("shadows = 'shadow-cube', pcf = false, resolution = {RES}"));
+    // The seed's strand shader: these frames measure the shadow on the plane, and the
+    // fibre default would write them sRGB-encoded (its pixels are radiance) where the
+    // frame without hair stays linear.
+    let deep = render("deep", true, &format!("resolution = {RES}, strand_shader = 'seed'"));
+    let cube = render(
+        "cube",
+        true,
+        &format!("shadows = 'shadow-cube', pcf = false, resolution = {RES}, strand_shader = 'seed'"),
+    );
     let (l, d, c) = (mean(&lit), mean(&deep), mean(&cube));
     // The default is the deep opacity maps: the lock lets exp(−0.2) of the light through
     // on average, where the binary cube blocks most of it.

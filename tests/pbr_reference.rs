@@ -226,7 +226,7 @@ fn fibre_is_closer_than_seed(name: &str, bound: f64) {
     assert!(fibre < bound, "{name}: fibre rel_mae {fibre}, bound {bound}");
 }
 
-/// The bound, 0.25 (measured 0.059; seed 4.5).
+/// The bound, 0.25 (measured 0.063; seed 4.5).
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
@@ -236,7 +236,7 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// Measured 0.370 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
+/// Measured 0.379 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
 /// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB):
 /// the lock is still a little dark down its middle and greyer than Mitsuba's. This pins
 /// what is reached, so that it does not slip back; the 0.25 is the ignored test
@@ -251,7 +251,7 @@ fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
 }
 
 #[test]
-#[ignore = "open: the fibre model's swatch is 0.37 from Mitsuba, not under 0.25 (darker down the lock's middle, greyer)"]
+#[ignore = "open: the fibre model's swatch is 0.38 from Mitsuba, not under 0.25 (darker down the lock's middle, greyer)"]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
     fibre_is_closer_than_seed("swatch", 0.25);
 }
