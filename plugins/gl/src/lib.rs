@@ -13,6 +13,11 @@
 //!   writes off and `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` blending, over an optional
 //!   background image whose colour *and depth* are loaded first, so hair behind opaque
 //!   geometry is hidden. `blend = false` is the seed's `NO_PIXEL_BLEND`: opaque lines.
+//!   Strands that come with radii (every composited frame's) are drawn instead with
+//!   their projected width and box-filtered coverage, as wide `GL_LINES` (or, for strands
+//!   wider than a few pixels, as ribbons expanded in the vertex shader), and
+//!   when they come with GPU shading inputs they are first shaded per point by the
+//!   [`FibreShader`]'s compute shader (`fibre.glsl`).
 //! - [`PreviewRenderer`] (renderer `"gl-preview"`) and [`GlPlugin`] (plugin `"gl"`), which
 //!   registers it.
 //!
@@ -48,17 +53,20 @@
 //! ([`thread_context`]), and the preview keeps its uploads between frames.
 
 mod context;
+pub mod fibre;
 pub mod hair;
 pub mod preview;
 pub mod projection;
 
 pub use context::{thread_context, Framebuffer, GlContext, BACKEND, INSTALL_HINT};
+pub use fibre::FibreShader;
 pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings};
 pub use preview::PreviewRenderer;
 
 use grsh_engine::{CompositeJob, CompositeOutput, Plugin, Registry, Result, StrandCompositor};
 
-/// Registers [`PreviewRenderer`] (`"gl-preview"`) and [`GlCompositor`] (`"gl-hair"`).
+/// Registers [`PreviewRenderer`] (`"gl-preview"`), [`GlCompositor`] (`"gl-hair"`) and the
+/// strand shader it runs on the GPU, [`FibreShader`] (`"fibre"`).
 #[derive(Debug, Default)]
 pub struct GlPlugin;
 
@@ -68,6 +76,7 @@ impl Plugin for GlPlugin {
     }
     fn build(&self, registry: &mut Registry) -> Result<()> {
         registry.register_renderer(PreviewRenderer)?;
+        registry.register_strand_shader(FibreShader)?;
         registry.register_strand_compositor(GlCompositor)
     }
 }
@@ -84,7 +93,11 @@ impl StrandCompositor for GlCompositor {
         "gl-hair"
     }
     fn summary(&self) -> &str {
-        "the seed's pixel blending on OpenGL: lit segments sorted back to front, alpha-blended over the image, hidden by nearer surfaces"
+        "the seed's pixel blending on OpenGL: segments sorted back to front, anti-aliased and as wide as the strands, alpha-blended over the image, hidden by nearer surfaces; runs the fibre shader on the GPU"
+    }
+
+    fn gpu_models(&self) -> &[&str] {
+        &[fibre::FIBRE_MODEL]
     }
 
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput> {
@@ -107,6 +120,7 @@ impl StrandCompositor for GlCompositor {
                 ("gl context", context_seconds),
                 ("sort", t.sort_seconds),
                 ("upload", t.upload_seconds),
+                ("gpu shading", t.shade_seconds),
                 ("draw", t.draw_seconds),
                 ("readback", t.readback_seconds),
             ],
