@@ -200,10 +200,10 @@ impl<'w> App<'w> {
     }
 
     /// A job came back from the render thread.
-    fn finished(&mut self, id: u64, result: Result<(Image, f64), JobError>) {
+    fn finished(&mut self, id: u64, result: Result<(Image, grsh_engine::OutputSettings, f64), JobError>) {
         let Some(job) = self.jobs.remove(&id) else { return };
         match result {
-            Ok((image, seconds)) => {
+            Ok((image, output, seconds)) => {
                 let image = Arc::new(image);
                 let current = self.win.0.borrow().epoch == job.epoch && id > self.shown_id;
                 if current {
@@ -212,7 +212,7 @@ impl<'w> App<'w> {
                         eprintln!("event done {id} {}", job.mode.preset());
                     }
                     self.shown_id = id;
-                    self.win.0.borrow_mut().set_image(image.clone(), job.output);
+                    self.win.0.borrow_mut().set_image(image.clone(), output);
                     if job.mode == FrameMode::Preview {
                         if let Some(m) = self.meter.as_mut() {
                             m.frames += 1;
@@ -222,7 +222,7 @@ impl<'w> App<'w> {
                         self.win.0.borrow_mut().status = format!("{} done in {seconds:.2} s", job.mode.label());
                     }
                     if let Some(cb) = job.on_done {
-                        if let Err(e) = cb(Arg::Image(image, job.output)) {
+                        if let Err(e) = cb(Arg::Image(image, output)) {
                             self.report(e);
                         }
                     }

@@ -23,8 +23,10 @@ const WAKE_EVERY_MS: u64 = 100;
 /// What the render thread tells the UI thread.
 #[derive(Debug)]
 pub enum UiEvent {
-    /// A request finished: its image and the seconds it took, or why it did not.
-    Done { id: u64, result: Result<(Image, f64), JobError> },
+    /// A request finished: its image, how to show it (the frame's own output settings:
+    /// a composited frame whose hair is shaded as radiance is sRGB-encoded even where the
+    /// plan left the transfer to `auto`) and the seconds it took, or why it did not.
+    Done { id: u64, result: Result<(Image, grsh_engine::OutputSettings, f64), JobError> },
     /// A running job made progress worth showing.
     Progress,
     /// A progressive renderer finished a pass: the image so far, after `samples` per pixel.
@@ -237,7 +239,7 @@ fn run(shared: Shared, proxy: EventLoopProxy<UiEvent>) {
             req.frame.render(req.width, req.height, req.progress.as_ref())
         }));
         let result = match outcome {
-            Ok(Ok(out)) => Ok((out.image, started.elapsed().as_secs_f64())),
+            Ok(Ok(out)) => Ok((out.image, out.output, started.elapsed().as_secs_f64())),
             Ok(Err(EngineError::Cancelled)) => Err(JobError::Cancelled),
             Ok(Err(e)) => Err(JobError::Failed(e.to_string())),
             Err(p) => {
