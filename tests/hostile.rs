@@ -375,6 +375,9 @@ fn memory_budgets_are_errors_not_aborts() {
         // The default budget, half the physical memory, is far below 100 GiB of points.
         ("gr.hair('h', {radii = {1, 1, 1}, segments = 65536})", &[], &["65536 segments", "GiB", "--memory-limit"]),
         ("gr.hair('h', {radii = {1, 1, 1}, density = 1e8, max_strands = 1e12})", &[], &["lower `density`"]),
+        // Almost no area, so the area estimate passes, but 1e11 rings along a long meridian
+        // (found by scripts/fuzz.sh: it aborted on a 1.3 TB allocation).
+        ("gr.hair('h', {density = 173, radii = {1e-45, 2^31, 1e-300}})", &[], &["one a ring", "max_strands"]),
         ("gr.hair('h', {radii = {1, 1, 1}})", &["--memory-limit", "1M"], &["16 segments", "budget of 1.0 MiB"]),
         ("local t = {} for i = 1, 1e9 do t[i] = i end", &["--memory-limit", "64M"], &["out of memory", "64.0 MiB"]),
         ("local s = string.rep('x', 1e10)", &[], &["too large"]),

@@ -153,7 +153,15 @@ impl Layout {
         let s = spec.spacing();
         let layout = match spec.distribution {
             Distribution::Rings => {
-                let n_rings = ((meridian_length(spec.radii) / s).round() as usize).max(1);
+                // Every ring holds at least one follicle, so more rings than the budget
+                // allows strands is over it before the rings are made: a long, thin
+                // ellipsoid (radii {1e-45, 2^31, 1e-300}) has almost no area, so the
+                // estimate above passes, yet a meridian of 1e11 spacings.
+                let rings = (meridian_length(spec.radii) / s).round();
+                if !(rings <= budget as f64) {
+                    return Err(over_budget(spec, format!("at least {rings:.3e} (one a ring)"), area));
+                }
+                let n_rings = (rings as usize).max(1);
                 let dtheta = PI / n_rings as f64;
                 let mut rings = Vec::with_capacity(n_rings);
                 let mut starts = Vec::with_capacity(n_rings + 1);
