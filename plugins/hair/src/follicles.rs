@@ -158,7 +158,7 @@ impl Layout {
                 // ellipsoid (radii {1e-45, 2^31, 1e-300}) has almost no area, so the
                 // estimate above passes, yet a meridian of 1e11 spacings.
                 let rings = (meridian_length(spec.radii) / s).round();
-                if !(rings <= budget as f64) {
+                if rings.is_nan() || rings > budget as f64 {
                     return Err(over_budget(spec, format!("at least {rings:.3e} (one a ring)"), area));
                 }
                 let n_rings = (rings as usize).max(1);
