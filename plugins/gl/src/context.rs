@@ -290,8 +290,8 @@ impl GlContext {
     }
 }
 
-/// An offscreen framebuffer: RGBA8 colour (linear, or sRGB-encoded, see
-/// [`Framebuffer::srgb`]) and 32-bit float depth renderbuffers.
+/// An offscreen framebuffer: RGBA8 or half-float colour (see [`Framebuffer::float`]) and
+/// 32-bit float depth renderbuffers.
 ///
 /// Depth uses the reversed, infinite-far projection of [`Projection`]: window depth `1` at
 /// the near plane, `0` at infinity, so the cleared value `0` is the engine's `INFINITY`.
@@ -302,10 +302,10 @@ pub struct Framebuffer<'c> {
     depth: u32,
     width: u32,
     height: u32,
-    srgb: bool,
+    float: bool,
     /// What [`Framebuffer::read_image`] reads into, kept from one frame to the next: fresh
     /// buffers of a frame's size cost a page fault per 4 KiB on every frame.
-    readback: std::cell::RefCell<(Vec<[u8; 4]>, Vec<f32>)>,
+    readback: std::cell::RefCell<Readback>,
 }
 
 impl std::fmt::Debug for Framebuffer<'_> {
@@ -321,17 +321,17 @@ impl<'c> Framebuffer<'c> {
         Framebuffer::with_encoding(ctx, width, height, false)
     }
 
-    /// As [`Framebuffer::new`], with sRGB-encoded colour when `srgb`: blending still
-    /// happens on linear values (`GL_FRAMEBUFFER_SRGB` is on while it is bound), but the
-    /// eight bits are spent as a display spends them, so that dark radiance keeps its
-    /// levels (linear bytes round everything under 1/510 to black, most of a dimly lit
-    /// lock of hair) and [`Framebuffer::read_image`] decodes them back to linear.
-    pub fn with_encoding(ctx: &'c GlContext, width: u32, height: u32, srgb: bool) -> Result<Framebuffer<'c>> {
+    /// As [`Framebuffer::new`], with linear half-float colour (`RGBA16F`) when `float`, for
+    /// radiance: dark radiance keeps its levels (linear bytes round everything under 1/510
+    /// to black, most of a dimly lit lock of hair), and blending stays linear without the
+    /// per-fragment sRGB decode and encode that an `SRGB8_ALPHA8` buffer costs llvmpipe
+    /// (measured on the face demo's hair: 10–15 % of the draw's CPU time).
+    pub fn with_encoding(ctx: &'c GlContext, width: u32, height: u32, float: bool) -> Result<Framebuffer<'c>> {
         ctx.check_size(width, height)?;
         ctx.make_current()?;
         ctx.check_error("earlier GL work")?;
         let mut fb =
-            Framebuffer { ctx, fbo: 0, colour: 0, depth: 0, width, height, srgb, readback: Default::default() };
+            Framebuffer { ctx, fbo: 0, colour: 0, depth: 0, width, height, float, readback: Default::default() };
         // SAFETY: the context is current; every name written here is owned by `fb`, whose
         // Drop deletes them (deleting name 0 is ignored).
         unsafe {
@@ -339,7 +339,7 @@ impl<'c> Framebuffer<'c> {
             gl::GenRenderbuffers(1, &mut fb.colour);
             gl::GenRenderbuffers(1, &mut fb.depth);
             gl::BindRenderbuffer(gl::RENDERBUFFER, fb.colour);
-            let format = if srgb { gl::SRGB8_ALPHA8 } else { gl::RGBA8 };
+            let format = if float { gl::RGBA16F } else { gl::RGBA8 };
             gl::RenderbufferStorage(gl::RENDERBUFFER, format, width as i32, height as i32);
             gl::BindRenderbuffer(gl::RENDERBUFFER, fb.depth);
             gl::RenderbufferStorage(gl::RENDERBUFFER, gl::DEPTH_COMPONENT32F, width as i32, height as i32);
@@ -377,18 +377,14 @@ impl<'c> Framebuffer<'c> {
         unsafe {
             gl::BindFramebuffer(gl::FRAMEBUFFER, self.fbo);
             gl::Viewport(0, 0, self.width as i32, self.height as i32);
-            if self.srgb {
-                gl::Enable(gl::FRAMEBUFFER_SRGB);
-            } else {
-                gl::Disable(gl::FRAMEBUFFER_SRGB);
-            }
+            gl::Disable(gl::FRAMEBUFFER_SRGB);
         }
         Ok(())
     }
 
-    /// Whether colour is stored sRGB-encoded.
-    pub fn srgb(&self) -> bool {
-        self.srgb
+    /// Whether colour is stored as linear half floats (else linear bytes).
+    pub fn float(&self) -> bool {
+        self.float
     }
 
     /// Clears colour to `rgba` and depth to `0` (infinitely far, see [`Framebuffer`]).
@@ -418,10 +414,8 @@ impl<'c> Framebuffer<'c> {
         let (w, h) = (self.width as usize, self.height as usize);
         raw.resize(w * h, [0; 4]);
         // SAFETY: the context is current; `raw` holds w·h RGBA8 pixels, tightly packed
-        // (PACK_ALIGNMENT 4 suits 4-byte pixels). The bytes are read as stored (sRGB
-        // ones are decoded by `read_image`).
+        // (PACK_ALIGNMENT 4 suits 4-byte pixels).
         unsafe {
-            gl::Disable(gl::FRAMEBUFFER_SRGB);
             gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
             gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
             gl::ReadPixels(0, 0, w as i32, h as i32, gl::RGBA, gl::UNSIGNED_BYTE, raw.as_mut_ptr().cast());
@@ -450,49 +444,69 @@ impl<'c> Framebuffer<'c> {
         self.ctx.check_error("reading depth back")
     }
 
-    /// Colour and depth as an engine [`Image`]: colour `byte / 255` (linear, as stored;
-    /// decoded from sRGB when the framebuffer stores it so),
-    /// depth converted back to the distance along each pixel's primary ray (unit
-    /// direction) for `camera` and the `near` plane used to draw, `INFINITY` where the
-    /// depth is still the cleared value.
+    /// The colour attachment as linear floats in GL's row order, into `raw`.
+    fn read_raw_float(&self, raw: &mut Vec<[f32; 4]>) -> Result<()> {
+        self.bind()?;
+        let (w, h) = (self.width as usize, self.height as usize);
+        raw.resize(w * h, [0.0; 4]);
+        // SAFETY: the context is current; `raw` holds w·h RGBA f32 pixels, tightly packed.
+        unsafe {
+            gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
+            gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
+            gl::ReadPixels(0, 0, w as i32, h as i32, gl::RGBA, gl::FLOAT, raw.as_mut_ptr().cast());
+        }
+        self.ctx.check_error("reading colour back")
+    }
+
+    /// Colour and depth as an engine [`Image`]: colour linear as stored (`byte / 255`, or
+    /// the half floats), depth converted back to the distance along each pixel's primary
+    /// ray (unit direction) for `camera` and the `near` plane used to draw, `INFINITY`
+    /// where the depth is still the cleared value.
     pub fn read_image(&self, camera: &Camera, near: f32) -> Result<Image> {
+        use grsh_engine::glam::Vec3;
         use rayon::prelude::*;
         let mut readback = self.readback.borrow_mut();
-        let (rgba, window) = &mut *readback;
-        self.read_raw_rgba8(rgba)?;
+        let Readback { bytes, floats, window } = &mut *readback;
+        if self.float {
+            self.read_raw_float(floats)?;
+        } else {
+            self.read_raw_rgba8(bytes)?;
+        }
         self.read_raw_window_depth(window)?;
         let mut image = Image::try_new(self.width, self.height)?;
         let projection = Projection::new(camera, self.width, self.height, near);
         // Rows are flipped as they are converted (GL's row 0 is the bottom), one pass over
         // each buffer and no flipped copies.
         let w = self.width as usize;
-        let decode: [f32; 256] = std::array::from_fn(|b| {
-            let v = b as f32 / 255.0;
-            if !self.srgb {
-                v
-            } else if v <= 0.04045 {
-                v / 12.92
-            } else {
-                ((v + 0.055) / 1.055).powf(2.4)
-            }
-        });
-        let rows = image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w));
-        rows.zip(rgba.par_chunks(w).rev().zip(window.par_chunks(w).rev())).enumerate().for_each(
-            |(y, ((colour, depth), (rgba, window)))| {
-                for (c, p) in colour.iter_mut().zip(rgba) {
-                    *c = grsh_engine::glam::Vec3::new(
-                        decode[p[0] as usize],
-                        decode[p[1] as usize],
-                        decode[p[2] as usize],
-                    );
+        let (float, height) = (self.float, self.height as usize);
+        let (bytes, floats): (&[[u8; 4]], &[[f32; 4]]) = (bytes, floats);
+        image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w)).enumerate().for_each(
+            |(y, (colour, depth))| {
+                let gl_row = (height - 1 - y) * w;
+                if float {
+                    for (c, p) in colour.iter_mut().zip(&floats[gl_row..gl_row + w]) {
+                        *c = Vec3::new(p[0], p[1], p[2]);
+                    }
+                } else {
+                    for (c, p) in colour.iter_mut().zip(&bytes[gl_row..gl_row + w]) {
+                        *c = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32) / 255.0;
+                    }
                 }
-                for (x, (d, &win)) in depth.iter_mut().zip(window).enumerate() {
+                for (x, (d, &win)) in depth.iter_mut().zip(&window[gl_row..gl_row + w]).enumerate() {
                     *d = projection.engine_depth(win, x as u32, y as u32);
                 }
             },
         );
         Ok(image)
     }
+}
+
+/// The buffers [`Framebuffer::read_image`] reads into.
+#[derive(Default)]
+struct Readback {
+    bytes: Vec<[u8; 4]>,
+    floats: Vec<[f32; 4]>,
+    window: Vec<f32>,
 }
 
 impl Drop for Framebuffer<'_> {

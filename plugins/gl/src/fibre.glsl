@@ -9,6 +9,8 @@ layout(std430, binding = 1) readonly buffer Sigma { vec4 sigma_alpha[]; };
 layout(std430, binding = 4) readonly buffer Materials { uint point_material[]; };
 layout(std430, binding = 5) readonly buffer Transmittance { uint transmittance[]; };
 layout(std430, binding = 6) writeonly buffer Shaded { vec4 shaded[]; };
+// The points to shade (those of the segments drawn), `point_count` of them.
+layout(std430, binding = 8) readonly buffer List { uint shade_list[]; };
 uniform uint point_count;
 uniform vec3 eye;
 uniform vec3 ambient;
@@ -109,10 +111,11 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
 void main() {
     // Rows of at most 65535 groups (the least GL_MAX_COMPUTE_WORK_GROUP_COUNT a GL
     // gives): six heads of hair are more than 65535 x 64 points.
-    uint i = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * 64u;
-    if (i >= point_count) {
+    uint k = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * 64u;
+    if (k >= point_count) {
         return;
     }
+    uint i = shade_list[k];
     uint word = point_material[i];
     vec4 m = material[word & 0xffffu];
     bool last = (word & 0x80000000u) != 0u;

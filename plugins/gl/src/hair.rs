@@ -440,6 +440,8 @@ const TRANSMITTANCE: usize = 5;
 const SHADED: usize = 6;
 /// Not a storage buffer: the segments' index pairs for the wide lines.
 const INDICES: usize = 7;
+/// The points the fibre pass shades: those of the segments drawn.
+const SHADE_LIST: usize = 8;
 
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
@@ -473,7 +475,7 @@ impl<'c> RibbonDrawer<'c> {
             program,
             lines: Program::new(ctx, "hair wide line", AA_LINE_VS, &AA_LINE_FS.replace("COVERAGE", COVERAGE))?,
             fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
-            buffers: Buffers::new(ctx, 8)?,
+            buffers: Buffers::new(ctx, 9)?,
             max_line_width: range[1],
         })
     }
@@ -554,13 +556,16 @@ impl<'c> RibbonDrawer<'c> {
             WidthDrawing::Ribbons => self.upload(ORDER, order),
             WidthDrawing::Lines(_) => {
                 let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
-                // SAFETY: as in `upload`; the index buffer is bound to the VAO when drawn.
+                // SAFETY: as in `upload`; the index buffer is bound to the VAO when drawn. An
+                // empty list (all the hair hidden) gets four uninitialised bytes, never read:
+                // an empty Vec's pointer is dangling, so it must not be copied from.
                 unsafe {
                     gl::BindBuffer(gl::ARRAY_BUFFER, self.buffers.buffers[INDICES]);
+                    let data = if indices.is_empty() { std::ptr::null() } else { indices.as_ptr().cast() };
                     gl::BufferData(
                         gl::ARRAY_BUFFER,
                         size_of_val(indices.as_slice()).max(4) as isize,
-                        indices.as_ptr().cast(),
+                        data,
                         gl::STREAM_DRAW,
                     );
                     gl::BindBuffer(gl::ARRAY_BUFFER, 0);
@@ -574,15 +579,23 @@ impl<'c> RibbonDrawer<'c> {
         self.ctx.check_error("uploading hair strands")
     }
 
-    /// Runs the fibre model once per point into the shaded colour buffer, which the
-    /// ribbons then read instead of the uploaded colours.
-    pub fn shade(&self, strands: &HairStrands) -> Result<()> {
+    /// Runs the fibre model once per point of the segments in `order` (those drawn) into
+    /// the shaded colour buffer, which the ribbons then read instead of the uploaded
+    /// colours. Points of no drawn segment (hair the background hides) are not shaded.
+    pub fn shade(&self, strands: &HairStrands, order: &[u32]) -> Result<()> {
         let Some(g) = &strands.gpu else { return Ok(()) };
         if g.model != crate::fibre::FIBRE_MODEL {
             return Err(backend_error(format!("gl-hair has no GPU strand model `{}`", g.model)));
         }
         self.ctx.make_current()?;
         let n = strands.points.len();
+        let mut used = vec![false; n];
+        for &i in order {
+            used[i as usize] = true;
+            used[i as usize + 1] = true;
+        }
+        let list: Vec<u32> = (0..n as u32).filter(|&i| used[i as usize]).collect();
+        self.upload(SHADE_LIST, &list);
         let p = &self.fibre;
         let mut pos = [[0.0f32; 3]; MAX_GPU_LIGHTS];
         let mut col = [[0.0f32; 3]; MAX_GPU_LIGHTS];
@@ -603,7 +616,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED as u32, self.buffers.buffers[SHADED]);
             gl::UseProgram(p.id);
-            gl::Uniform1ui(p.uniform("point_count"), n as u32);
+            gl::Uniform1ui(p.uniform("point_count"), list.len() as u32);
             gl::Uniform3fv(p.uniform("eye"), 1, g.eye.to_array().as_ptr());
             gl::Uniform3fv(p.uniform("ambient"), 1, g.ambient.to_array().as_ptr());
             gl::Uniform1i(p.uniform("light_count"), g.lights.len().min(MAX_GPU_LIGHTS) as i32);
@@ -611,7 +624,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::Uniform3fv(p.uniform("light_colour"), MAX_GPU_LIGHTS as i32, col.as_ptr().cast());
             gl::Uniform3fv(p.uniform("light_falloff"), MAX_GPU_LIGHTS as i32, fall.as_ptr().cast());
             gl::Uniform4fv(p.uniform("material"), MAX_GPU_MATERIALS as i32, mats.as_ptr().cast());
-            let groups = n.div_ceil(64).max(1);
+            let groups = list.len().div_ceil(64).max(1);
             let row = groups.min(65535);
             gl::DispatchCompute(row as u32, groups.div_ceil(row) as u32, 1);
             gl::MemoryBarrier(gl::SHADER_STORAGE_BARRIER_BIT | gl::VERTEX_ATTRIB_ARRAY_BARRIER_BIT);
@@ -858,6 +871,12 @@ fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Ve
 /// level with or faster than rayon's `par_sort_unstable` on both cores (the benchmark
 /// example compares them), and stable, so ties keep point order with no index in the key.
 pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Vec<u32> {
+    sort_filtered(strands, camera, |_| true)
+}
+
+/// The sort of [`sort_segments_back_to_front`] over the segments `keep` accepts (by first
+/// point).
+fn sort_filtered(strands: &HairStrands, camera: &Camera, keep: impl Fn(usize) -> bool + Sync) -> Vec<u32> {
     let eye = camera.eye.as_vec3();
     let forward = camera.frame().forward.as_vec3();
     let starts = segment_starts(strands);
@@ -865,7 +884,7 @@ pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Ve
     // (descending-depth key, first point): farther segments get smaller keys.
     let mut keyed: Vec<(u32, u32)> = (0..points.len())
         .into_par_iter()
-        .filter(|&i| starts[i])
+        .filter(|&i| starts[i] && keep(i))
         .map(|i| {
             let mid = (points[i] + points[i + 1]) * 0.5;
             (!ordered_bits((mid - eye).dot(forward)), i as u32)
@@ -874,6 +893,115 @@ pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Ve
     let mut scratch = Vec::new();
     radix_sort_by_key(&mut keyed, &mut scratch, |k| k.0);
     keyed.into_par_iter().map(|(_, i)| i).collect()
+}
+
+/// Pixels on a side of the blocks [`DepthTiles`] keeps one depth for.
+const DEPTH_TILE: usize = 8;
+
+/// A coarse, conservative picture of the background's depth for culling hair the
+/// background hides: for each block of [`DEPTH_TILE`]² pixels (in GL's row order, row 0
+/// the bottom), the farthest window depth in it (reversed depth: the smallest value). A
+/// segment all of whose fragments would fail the depth test against every pixel they can
+/// touch is not worth drawing: on llvmpipe every segment costs its 4×4 pixel blocks in the
+/// rasteriser whether or not a fragment survives, and in the face demo about half of the
+/// hair lies behind the head.
+pub struct DepthTiles {
+    cols: usize,
+    rows: usize,
+    width: f32,
+    height: f32,
+    farthest: Vec<f32>,
+}
+
+impl DepthTiles {
+    /// From window depths in image row order (row 0 the top), `width` × `height`.
+    pub fn new(window_depth: &[f32], width: u32, height: u32) -> DepthTiles {
+        let (w, h) = (width as usize, height as usize);
+        let cols = w.div_ceil(DEPTH_TILE);
+        let rows = h.div_ceil(DEPTH_TILE);
+        let farthest: Vec<f32> = (0..rows)
+            .into_par_iter()
+            .flat_map_iter(|ty| {
+                let mut out = vec![f32::INFINITY; cols];
+                for gy in ty * DEPTH_TILE..((ty + 1) * DEPTH_TILE).min(h) {
+                    // GL row `gy` is image row `h - 1 - gy`.
+                    let row = &window_depth[(h - 1 - gy) * w..(h - gy) * w];
+                    for (tx, o) in out.iter_mut().enumerate() {
+                        for &d in &row[tx * DEPTH_TILE..((tx + 1) * DEPTH_TILE).min(w)] {
+                            // NaN (no depth) counts as nothing there: it hides nothing.
+                            *o = if d.is_nan() { f32::NEG_INFINITY } else { o.min(d) };
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        DepthTiles { cols, rows, width: width as f32, height: height as f32, farthest }
+    }
+
+    /// Whether the background hides everything drawn within `margin` pixels of the box
+    /// from `(x0, y0)` to `(x1, y1)` (GL window pixels) at window depths up to `nearest`.
+    /// A fragment passes the hair's depth test only where it is nearer (greater) than the
+    /// background, and a line's fragments interpolate its end points' depths, so none
+    /// passes where `nearest` is at most the farthest background depth of every block the
+    /// box meets. A little slack keeps the f32 rounding of the GL's own projection on the
+    /// drawing side.
+    #[inline]
+    fn hides(&self, (x0, y0): (f32, f32), (x1, y1): (f32, f32), margin: f32, nearest: f32) -> bool {
+        let lo_x = x0.min(x1) - margin;
+        let hi_x = x0.max(x1) + margin;
+        let lo_y = y0.min(y1) - margin;
+        let hi_y = y0.max(y1) + margin;
+        // Reaching outside the image, or NaN: keep it (the GL clips it, nothing to save).
+        if !(lo_x >= 0.0 && lo_y >= 0.0 && hi_x < self.width && hi_y < self.height) {
+            return false;
+        }
+        let threshold = nearest + 1e-4 * nearest.abs() + 1e-7;
+        let (c0, c1) = ((lo_x as usize) / DEPTH_TILE, ((hi_x as usize) / DEPTH_TILE).min(self.cols - 1));
+        let (r0, r1) = ((lo_y as usize) / DEPTH_TILE, ((hi_y as usize) / DEPTH_TILE).min(self.rows - 1));
+        (r0..=r1).all(|r| self.farthest[r * self.cols + c0..=r * self.cols + c1].iter().all(|&f| f > threshold))
+    }
+}
+
+/// What [`sort_visible_segments_back_to_front`] culls against: the background's depth
+/// blocks, the projection the GL draws with, and how far (pixels) a segment's fragments
+/// may reach beyond its centre line.
+pub struct Culling<'a> {
+    pub tiles: &'a DepthTiles,
+    pub projection: &'a Projection,
+    pub line_width: f32,
+}
+
+/// As [`sort_segments_back_to_front`], leaving out the segments the background hides
+/// (see [`DepthTiles`]); the order of those kept is the same.
+pub fn sort_visible_segments_back_to_front(strands: &HairStrands, camera: &Camera, cull: &Culling<'_>) -> Vec<u32> {
+    let m = cull.projection.clip_from_world();
+    let ppu = cull.projection.pixels_per_unit();
+    let (w, h) = (cull.tiles.width, cull.tiles.height);
+    // Each point once: its window position and depth, and the half width its fragments
+    // reach; `None` behind the eye.
+    let screen: Vec<Option<(f32, f32, f32, f32)>> = strands
+        .points
+        .par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .map(|(i, p)| {
+            let c = m * p.extend(1.0);
+            if !(c.w > 1e-6) {
+                return None;
+            }
+            let iw = 1.0 / c.w;
+            let diameter = strands.radii.get(i).map_or(0.0, |r| 2.0 * r * ppu * iw);
+            // The wide line's half width, or a ribbon's half extent (see `RIBBON_VS`), plus
+            // a pixel for the rasteriser's rounding.
+            let reach = 0.5 * cull.line_width.max(diameter.max(1.0) + 1.0) + 1.0;
+            Some(((c.x * iw * 0.5 + 0.5) * w, (c.y * iw * 0.5 + 0.5) * h, c.z * iw, reach))
+        })
+        .collect();
+    sort_filtered(strands, camera, |i| match (screen[i], screen[i + 1]) {
+        (Some(a), Some(b)) => !cull.tiles.hides((a.0, a.1), (b.0, b.1), a.3.max(b.3), a.2.max(b.2)),
+        _ => true,
+    })
 }
 
 /// The seed's hair pass on a [`GlContext`]: shaders are compiled once and the framebuffer
@@ -890,11 +1018,18 @@ pub struct HairPass<'c> {
     pub blend: bool,
     /// Near plane distance; hair closer to the eye is clipped.
     pub near: f32,
+    /// Leave out segments the background hides (see [`DepthTiles`]; on by default). The
+    /// image is the same either way; off, for checking that, every segment is drawn.
+    pub cull_hidden: bool,
 }
 
 impl std::fmt::Debug for HairPass<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HairPass").field("blend", &self.blend).field("near", &self.near).finish()
+        f.debug_struct("HairPass")
+            .field("blend", &self.blend)
+            .field("near", &self.near)
+            .field("cull_hidden", &self.cull_hidden)
+            .finish()
     }
 }
 
@@ -909,6 +1044,7 @@ impl<'c> HairPass<'c> {
             framebuffer: None,
             blend: true,
             near: DEFAULT_NEAR,
+            cull_hidden: true,
         })
     }
 
@@ -928,29 +1064,49 @@ impl<'c> HairPass<'c> {
         if !(self.near > 0.0 && self.near.is_finite()) {
             return Err(backend_error(format!("the near plane must be a positive distance, got {}", self.near)));
         }
-        // Strands shaded on the GPU are radiance, written sRGB-encoded in the end: their
-        // framebuffer stores them so too, which keeps the dark levels (see
-        // `Framebuffer::with_encoding`).
-        let srgb = input.strands.gpu.is_some();
-        if !matches!(&self.framebuffer, Some(f) if f.width() == w && f.height() == h && f.srgb() == srgb) {
+        // Strands shaded on the GPU are radiance: their framebuffer keeps it in linear half
+        // floats, which keeps the dark levels (see `Framebuffer::with_encoding`).
+        let float = input.strands.gpu.is_some();
+        if !matches!(&self.framebuffer, Some(f) if f.width() == w && f.height() == h && f.float() == float) {
             self.framebuffer = None;
-            self.framebuffer = Some(Framebuffer::with_encoding(self.ctx, w, h, srgb)?);
+            self.framebuffer = Some(Framebuffer::with_encoding(self.ctx, w, h, float)?);
         }
         let projection = Projection::new(&input.camera, w, h, self.near);
         let clip_from_world = projection.clip_from_world();
         let strands = input.strands;
         let mut timings = HairTimings::default();
 
-        // Sort.
+        // The background first: its depth decides which segments are worth sorting.
         let t = Instant::now();
-        let order = sort_segments_back_to_front(strands, &input.camera);
+        if let Some(bg) = input.background {
+            self.background.upload(bg, &projection)?;
+        }
+        let ribbons = !strands.radii.is_empty();
+        let how = if ribbons { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
+        timings.upload_seconds = t.elapsed().as_secs_f64();
+
+        // Sort, leaving out what the background hides.
+        let t = Instant::now();
+        let order = match input.background.filter(|_| self.cull_hidden) {
+            Some(bg) => {
+                let tiles = DepthTiles::new(&self.background.window_depth, bg.width, bg.height);
+                let line_width = match how {
+                    WidthDrawing::Lines(width) => width,
+                    WidthDrawing::Ribbons => 1.0,
+                };
+                sort_visible_segments_back_to_front(
+                    strands,
+                    &input.camera,
+                    &Culling { tiles: &tiles, projection: &projection, line_width },
+                )
+            }
+            None => sort_segments_back_to_front(strands, &input.camera),
+        };
         timings.sort_seconds = t.elapsed().as_secs_f64();
 
         // Upload: strands with radii are ribbons that read the points and the order
         // directly; without, the seed's index pairs for GL_LINES.
         let t = Instant::now();
-        let ribbons = !strands.radii.is_empty();
-        let how = if ribbons { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
         if ribbons {
             self.ribbons.upload_strands(strands, &order, how)?;
         } else {
@@ -959,11 +1115,8 @@ impl<'c> HairPass<'c> {
             self.lines.upload_indices(&indices)?;
         }
         timings.segments = order.len() as u64;
-        if let Some(bg) = input.background {
-            self.background.upload(bg, &projection)?;
-        }
         self.ctx.finish()?;
-        timings.upload_seconds = t.elapsed().as_secs_f64();
+        timings.upload_seconds += t.elapsed().as_secs_f64();
 
         // Draw.
         let t = Instant::now();
@@ -977,7 +1130,7 @@ impl<'c> HairPass<'c> {
             if strands.gpu.is_some() {
                 self.ctx.finish()?;
                 let s = Instant::now();
-                self.ribbons.shade(strands)?;
+                self.ribbons.shade(strands, &order)?;
                 self.ctx.finish()?;
                 timings.shade_seconds = s.elapsed().as_secs_f64();
             }

@@ -233,7 +233,14 @@ fn the_same_input_gives_a_bit_identical_image() {
     let c = render(&other, cam, w, h, &hair, Some(&bg), true);
     assert_eq!(a.image, b.image);
     assert_eq!(a.image, c.image);
-    assert_eq!(a.timings.segments, 3000 * 8);
+    // The sphere hides the hair behind it, which is left out: the image is the same as
+    // with every segment drawn, bit for bit.
+    assert!(a.timings.segments < 3000 * 8 * 9 / 10, "{} of {} segments drawn", a.timings.segments, 3000 * 8);
+    let mut all = HairPass::new(&ctx).unwrap();
+    all.cull_hidden = false;
+    let d = all.render(&input).unwrap();
+    assert_eq!(d.timings.segments, 3000 * 8);
+    assert_eq!(a.image, d.image, "culling hidden segments changed the image");
     assert!(a.image != render(&ctx, cam, w, h, &HairStrands::new(), Some(&bg), true).image);
 }
 
@@ -255,4 +262,30 @@ fn bad_input_is_a_clear_error() {
     s.points.push(Vec3::ZERO);
     let e = pass.render(&HairInput { camera: cam, width: 8, height: 8, strands: &s, background: None }).unwrap_err();
     assert!(e.to_string().contains("colours"), "{e}");
+}
+
+#[test]
+fn segments_the_background_hides_are_left_out_and_only_those() {
+    let ctx = common::context();
+    let cam = common::camera(40.0);
+    let (w, h) = (64, 64);
+    // A big sphere filling the middle of the view, its front at depth 3.
+    let bg = common::sphere_image(&cam, w, h, Vec3::new(0.0, 0.0, -5.0), 2.0);
+    let short = |strands: &mut HairStrands, x: f32, y: f32, z: f32| {
+        let pts: Vec<Vec3> = (0..=4).map(|k| Vec3::new(x + 0.05 * k as f32, y, z)).collect();
+        strands.push_strand_uniform(&pts, [0.8, 0.5, 0.2, 0.5]);
+    };
+    let mut hair = HairStrands::new();
+    short(&mut hair, -0.1, 0.0, -8.0); // behind the sphere's middle: hidden
+    short(&mut hair, -0.1, 0.1, -2.5); // in front of it: drawn
+    short(&mut hair, -0.1, 0.0, -4.2); // inside the sphere, behind its front: hidden
+    let mut pass = HairPass::new(&ctx).unwrap();
+    let input = HairInput { camera: cam, width: w, height: h, strands: &hair, background: Some(&bg) };
+    let out = pass.render(&input).unwrap();
+    assert_eq!(out.timings.segments, 4, "only the strand in front is drawn");
+    pass.cull_hidden = false;
+    let all = pass.render(&input).unwrap();
+    assert_eq!(all.timings.segments, 12);
+    assert_eq!(out.image, all.image);
+    assert!(out.image != render(&ctx, cam, w, h, &HairStrands::new(), Some(&bg), true).image, "the front strand shows");
 }
