@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use grsh_deep_opacity::{DeepOpacityMaps, DeepOpacityOptions};
+use grsh_engine::cube_faces::{FACE_COUNT, FACE_NAMES};
 use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::{CurveSet, PointLight, ShadowProvider};
 use rayon::prelude::*;
@@ -85,6 +86,23 @@ fn main() {
         maps.segment_count() as f64 / times[0] / 1e6
     );
     println!("layer bounds behind the first hair: {:?}", maps.layer_bounds(0).unwrap());
+    // A hash of every face's maps, bit for bit: a change to how the maps are built that
+    // should not change them can be checked against the figure printed before it.
+    let mut hash = 0xcbf2_9ce4_8422_2325u64;
+    let mut mix = |bits: u32| {
+        hash ^= u64::from(bits);
+        hash = hash.wrapping_mul(0x0100_0000_01b3);
+    };
+    let mut reached = Vec::new();
+    for face in 0..FACE_COUNT {
+        let (f, _) = maps.face(0, face);
+        if !f.depth.is_empty() {
+            reached.push(FACE_NAMES[face]);
+        }
+        mix(f.depth.len() as u32);
+        f.depth.iter().chain(&f.opacity).for_each(|v| mix(v.to_bits()));
+    }
+    println!("maps of faces {reached:?}: hash {hash:016x}");
 
     // A third argument sets the number of queries (0: time the build alone).
     let n: usize = std::env::args().nth(3).and_then(|a| a.parse().ok()).unwrap_or(2_000_000);
