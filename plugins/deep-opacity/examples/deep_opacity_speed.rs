@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use grsh_deep_opacity::{DeepOpacityMaps, DeepOpacityOptions};
-use grsh_engine::cube_faces::{FACE_COUNT, FACE_NAMES};
+use grsh_engine::cube_faces::FACE_NAMES;
 use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::{CurveSet, PointLight, ShadowProvider};
 use rayon::prelude::*;
@@ -94,10 +94,10 @@ fn main() {
         hash = hash.wrapping_mul(0x0100_0000_01b3);
     };
     let mut reached = Vec::new();
-    for face in 0..FACE_COUNT {
+    for (face, name) in FACE_NAMES.iter().enumerate() {
         let (f, _) = maps.face(0, face);
         if !f.depth.is_empty() {
-            reached.push(FACE_NAMES[face]);
+            reached.push(name);
         }
         mix(f.depth.len() as u32);
         f.depth.iter().chain(&f.opacity).for_each(|v| mix(v.to_bits()));

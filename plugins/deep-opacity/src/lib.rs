@@ -37,9 +37,14 @@
 //!    distance.
 //!
 //! Coverage is accumulated as fixed-point integers (2⁻²⁰ of a texel, saturating): integer
-//! sums do not depend on their order, so chunks of segments are drawn in parallel into
-//! per-chunk maps and merged (by minimum, then by sum) to maps that are bit-identical for
-//! any thread count.
+//! sums and minima do not depend on their order, so the maps are bit-identical for any
+//! thread count. The segments are first clipped to the faces and binned, in parallel by
+//! chunks of strands, by the band of rows (about 256 KiB of maps) their samples reach; a
+//! short part is binned as its samples, each with its texel, splat corner and weights
+//! worked out once for both passes, a long one as the part. Each band of each face is
+//! then one task that writes only its own rows of the finished maps, in both passes:
+//! there are no per-thread maps to allocate and merge, and a band's texels stay in cache
+//! while hair in strand order jumps across the face.
 //!
 //! # Lookup
 //!
@@ -253,12 +258,12 @@ impl ShadowProviderFactory for DeepOpacityFactory {
         params: &StageParams,
     ) -> Result<Arc<dyn ShadowProvider>> {
         let options = DeepOpacityFactory::options(params)?;
-        // Per light six faces of a first-depth map and `layers` coverage maps, plus the
-        // same again for each chunk drawn at once (one per thread), all 4-byte texels:
+        // Per light six faces of a first-depth map and `layers` coverage maps, all 4-byte
+        // texels (each face is drawn in place, band by band, with no per-thread copies):
         // checked against the memory budget before anything is allocated.
         if !occluders.is_empty() {
             let per_face = (options.resolution as f64).powi(2) * 4.0 * (1.0 + options.layers as f64);
-            let bytes = grsh_engine::cube_faces::cube_maps_bytes(lights.len(), per_face);
+            let bytes = lights.len() as f64 * grsh_engine::cube_faces::FACE_COUNT as f64 * per_face;
             grsh_engine::budget::check(
                 &format!(
                     "the deep opacity maps ({} lights, {}² texels a face, {} layers)",

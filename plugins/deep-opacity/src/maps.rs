@@ -2,7 +2,6 @@
 //! points up in them.
 
 use std::fmt;
-use std::ops::Range;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -136,6 +135,23 @@ impl Raster {
         });
     }
 
+    /// At least as many samples as [`Raster::samples`] gives the segment from `a` to `b`.
+    #[inline]
+    fn sample_count(&self, a: Screen, b: Screen) -> usize {
+        let (dx, dy) = (b.x - a.x, b.y - a.y);
+        let len = (dx * dx + dy * dy).sqrt();
+        if !(len.is_finite() && len > 0.0) {
+            return 0;
+        }
+        // The width along the segment lies between its ends' (clamped), or is the widest.
+        let width = if a.width <= MAX_WIDTH_TEXELS && b.width <= MAX_WIDTH_TEXELS {
+            a.width.max(b.width)
+        } else {
+            MAX_WIDTH_TEXELS
+        };
+        ceil(len).clamp(1, 4 * self.res) * ceil(width.max(1.0))
+    }
+
     /// The samples of a segment inside a face (screen space): one per texel of its
     /// projected length, split across its projected width where that exceeds a texel;
     /// `sample(sx, sy, mass, w)` gets each one's screen position (in texels), the area of
@@ -154,6 +170,16 @@ impl Raster {
         let steps = ceil(len).clamp(1, 4 * self.res);
         let inv = 1.0 / steps as f32;
         let step = len * inv;
+        if a.width <= 0.99 && b.width <= 0.99 {
+            // Thinner than a texel all along (the width is linear between the ends, and
+            // the margin below 1 covers its rounding): one sample across, as below.
+            for i in 0..steps {
+                let t = (i as f32 + 0.5) * inv;
+                let width = (a.width + t * (b.width - a.width)).min(MAX_WIDTH_TEXELS);
+                sample(xa + t * dx, ya + t * dy, step * width, a.w + t * (b.w - a.w));
+            }
+            return;
+        }
         let (nx, ny) = (-dy / len, dx / len);
         for i in 0..steps {
             let t = (i as f32 + 0.5) * inv;
@@ -162,17 +188,22 @@ impl Raster {
             let width = (a.width + t * (b.width - a.width)).min(MAX_WIDTH_TEXELS);
             let (sx, sy) = (xa + t * dx, ya + t * dy);
             let w = a.w + t * (b.w - a.w);
-            if width <= 1.0 {
-                sample(sx, sy, step * width, w);
+            // Wider than a texel: spread across the strand so that no texel gets more than
+            // its share. One call of `sample` for both cases, so that it is inlined once.
+            let (across, m) = if width <= 1.0 {
+                (1, step * width)
             } else {
-                // Wider than a texel: spread across the strand so that no texel gets more
-                // than its share.
                 let across = ceil(width);
-                let m = step * width / across as f32;
-                for j in 0..across {
+                (across, step * width / across as f32)
+            };
+            for j in 0..across {
+                let (x, y) = if across == 1 {
+                    (sx, sy)
+                } else {
                     let o = width * ((j as f32 + 0.5) / across as f32 - 0.5);
-                    sample(sx + o * nx, sy + o * ny, m, w);
-                }
+                    (sx + o * nx, sy + o * ny)
+                };
+                sample(x, y, m, w);
             }
         }
     }
@@ -215,8 +246,9 @@ fn nearest(res: usize, sx: f32, sy: f32) -> Option<usize> {
 }
 
 /// The four texels whose centres surround screen position `(sx, sy)` and their bilinear
-/// weights; a texel outside the map has weight 0 (and index 0).
-#[inline]
+/// weights; a texel outside the map has weight 0 (and index 0). The passes work these out
+/// once per sample in [`Sample::new`]; the tests walk segments with it.
+#[cfg(test)]
 fn bilinear(res: usize, sx: f32, sy: f32) -> ([usize; 4], [f32; 4]) {
     let (u, v) = (sx - 0.5, sy - 0.5);
     let (x0, y0) = (floor(u), floor(v));
@@ -240,39 +272,318 @@ fn bilinear(res: usize, sx: f32, sy: f32) -> ([usize; 4], [f32; 4]) {
     out
 }
 
-/// A face's map while it is drawn, allocated on the first write.
-#[derive(Clone, Debug, Default)]
-struct Lazy<T>(Vec<T>);
-
-impl<T: Copy + Default> Lazy<T> {
-    #[inline]
-    fn get(&mut self, len: usize, fill: T) -> &mut [T] {
-        if self.0.is_empty() {
-            self.0 = vec![fill; len];
-        }
-        &mut self.0
-    }
-
-    /// Merges `other` in texel by texel with `f`.
-    fn merge(mut self, other: Lazy<T>, f: impl Fn(T, T) -> T) -> Lazy<T> {
-        if other.0.is_empty() {
-            return self;
-        }
-        if self.0.is_empty() {
-            return other;
-        }
-        for (a, b) in self.0.iter_mut().zip(other.0) {
-            *a = f(*a, b);
-        }
-        self
+/// Rows of a face drawn by one task, a power of two: about enough that a band's maps (4
+/// bytes a texel for the first depth, 4 a layer for coverage) fill a core's L2 cache, and
+/// no more than [`MAX_BANDS`] bands a face.
+fn band_rows(res: usize, layers: usize) -> usize {
+    let row_bytes = res * 4 * (1 + layers);
+    let rows = (BAND_BYTES / row_bytes.max(1)).max(res.div_ceil(MAX_BANDS)).max(1);
+    // A power of two, so that a row's band is a shift: the next one up unless that is more
+    // than half as many rows again.
+    let up = rows.next_power_of_two();
+    if up * 2 / 3 > rows {
+        up / 2
+    } else {
+        up
     }
 }
 
-type Faces<T> = [Lazy<T>; FACE_COUNT];
+/// About how many bytes of maps a band covers.
+const BAND_BYTES: usize = 256 << 10;
+/// The most bands a face is drawn in.
+const MAX_BANDS: usize = 64;
+/// The most bands a segment's part is binned into one by one; one that spans more goes to
+/// its face's list of wide parts, which every band of the face walks, so that the bins
+/// hold at most this many entries per face a segment reaches.
+const MAX_BANDS_PER_PART: usize = 2;
+/// Parts with at most this many samples are binned as their samples, drawn once and read
+/// by both passes; longer ones (a strand near the light) as the part itself, so that the
+/// bins stay small whatever the hair.
+const MAX_RECORDED_SAMPLES: usize = 16;
+/// The most bytes of samples all chunks of one light's bins hold together; past that,
+/// parts are binned as parts.
+const MAX_RECORDED_BYTES: usize = 256 << 20;
 
-fn merge_faces<T: Copy + Default>(a: Faces<T>, b: Faces<T>, f: impl Fn(T, T) -> T + Copy) -> Faces<T> {
-    let mut b = b.into_iter();
-    a.map(|x| x.merge(b.next().unwrap_or_default(), f))
+/// Strands per chunk when segments are binned in parallel: a few chunks per thread
+/// balance the load when other work shares the cores, and none smaller than about 4096
+/// segments.
+fn bin_chunks(hair: &WorldStrands) -> usize {
+    (rayon::current_num_threads() * 4).min(hair.segment_count().div_ceil(4096)).max(1)
+}
+
+/// The rows of a face (inclusive) that the samples of a segment from `a` to `b` (screen
+/// space) may write to in either pass, or `None` if none: a sample at height `sy` writes
+/// its first depth to row `⌊sy⌋` and its coverage to rows `⌊sy − ½⌋` and the one after,
+/// and lies within half the strand's width (at most [`MAX_WIDTH_TEXELS`]) of the segment.
+/// A segment with an end that is not finite has no samples.
+fn row_span(res: usize, a: Screen, b: Screen) -> Option<(usize, usize)> {
+    if !(a.y.is_finite() && b.y.is_finite()) {
+        return None;
+    }
+    // A NaN width is drawn as the widest.
+    let width = if a.width <= MAX_WIDTH_TEXELS && b.width <= MAX_WIDTH_TEXELS {
+        a.width.max(b.width)
+    } else {
+        MAX_WIDTH_TEXELS
+    };
+    // Beyond the texel and a half the splat reaches, room for the rounding of the samples'
+    // positions along the segment.
+    let margin = 0.5 * width.max(0.0) + 1.5 + 1e-6 * a.y.abs().max(b.y.abs());
+    let (lo, hi) = (a.y.min(b.y) - margin, a.y.max(b.y) + margin);
+    let last = res as f32 - 1.0;
+    (hi >= 0.0 && lo <= last).then(|| (lo.max(0.0) as usize, hi.min(last) as usize))
+}
+
+/// Each band of each face that hair reaches (face, band, and its part of `maps`, `band_len`
+/// values), for a pass to draw in parallel.
+fn band_tasks<T: Send>(maps: &mut [Vec<T>; FACE_COUNT], band_len: usize) -> Vec<(usize, usize, &mut [T])> {
+    maps.iter_mut()
+        .enumerate()
+        .flat_map(|(face, m)| m.chunks_mut(band_len).enumerate().map(move |(band, s)| (face, band, s)))
+        .collect()
+}
+
+/// A segment's part inside one face, in that face's screen space.
+type Part = (Screen, Screen);
+
+/// One sample of a part inside the map, with what both passes need of it worked out once:
+/// the texel it lies in, the texel at the top left of its bilinear splat and its weights
+/// there, its coverage in fixed point and its face-axis depth.
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    /// The texel (row-major index) the sample lies in.
+    centre: u32,
+    /// The splat's first column and row, `⌊x − ½⌋` and `⌊y − ½⌋` (−1 to `res − 1`), as
+    /// the low and high halves.
+    corner: u32,
+    /// The splat's fractions towards the next column and row.
+    fu: f32,
+    fv: f32,
+    /// The area of strand the sample stands for (texels²) × [`COVERAGE_SCALE`].
+    q: f32,
+    w: f32,
+}
+
+impl Sample {
+    /// The sample at screen position `(x, y)` with `mass` texels² of strand at depth `w`,
+    /// or `None` outside the map (where it writes nothing in either pass). Its fields are
+    /// worked out exactly as [`nearest`] and [`bilinear`] work them out.
+    #[inline]
+    fn new(res: usize, x: f32, y: f32, mass: f32, w: f32) -> Option<Sample> {
+        let centre = nearest(res, x, y)?;
+        Some(Sample::with_centre(centre, x, y, mass, w))
+    }
+
+    /// As [`Sample::new`] for a sample known to lie in texel `centre`.
+    #[inline]
+    fn with_centre(centre: usize, x: f32, y: f32, mass: f32, w: f32) -> Sample {
+        let (u, v) = (x - 0.5, y - 0.5);
+        let (x0, y0) = (floor(u), floor(v));
+        // Inside the map, both lie in −1..res, which an `i16` holds for any resolution
+        // accepted.
+        let corner = u32::from(x0 as i16 as u16) | (u32::from(y0 as i16 as u16) << 16);
+        Sample { centre: centre as u32, corner, fu: u - x0 as f32, fv: v - y0 as f32, q: mass * COVERAGE_SCALE, w }
+    }
+
+    /// The splat's first column and row.
+    #[inline]
+    fn corner(&self) -> (i64, i64) {
+        (i64::from(self.corner as u16 as i16), i64::from((self.corner >> 16) as u16 as i16))
+    }
+}
+
+/// Calls `band` with every sample binned in band `band` of face `face`, recorded or drawn
+/// from its part, a slice at a time (some of them lie outside the band: `band` keeps its
+/// own rows). The per-sample work is a plain function of slices, which the compiler
+/// keeps in registers, rather than a closure called per sample.
+fn draw(raster: &Raster, bins: &[Bins], face: usize, band: usize, mut each: impl FnMut(&[Sample])) {
+    let mut drawn = Vec::new();
+    for b in bins {
+        let bin = face * b.bands + band;
+        for block in &b.samples[bin].0 {
+            each(block);
+        }
+        for &(pa, pb) in b.parts[bin].iter().chain(&b.wide[face]) {
+            drawn.clear();
+            let res = raster.res;
+            raster.samples(pa, pb, |x, y, mass, w| drawn.extend(Sample::new(res, x, y, mass, w)));
+            each(&drawn);
+        }
+    }
+}
+
+/// Pass 1 for one band: the nearest depth of `samples` in each of its texels. `map` holds
+/// the band's texels, from texel `base` of the face.
+fn depth_band(base: usize, map: &mut [f32], samples: &[Sample]) {
+    for s in samples {
+        // Texels before the band wrap to far past its end.
+        if let Some(d) = map.get_mut((s.centre as usize).wrapping_sub(base)) {
+            *d = d.min(s.w);
+        }
+    }
+}
+
+/// Pass 2 for one band: each sample's coverage, splatted bilinearly, in its layer behind
+/// the first depth `d0` of the face. `map` holds the band's texels' layers, from texel
+/// `base` of the face.
+fn coverage_band(
+    res: usize,
+    layers: usize,
+    bounds: &[f32],
+    d0: &[f32],
+    base: usize,
+    map: &mut [u32],
+    samples: &[Sample],
+) {
+    let band_texels = map.len() / layers.max(1);
+    let r = res as i64;
+    let add = |map: &mut [u32], t: usize, k: usize, q: f32| {
+        // Texels before the band wrap to far past its end.
+        let t = t.wrapping_sub(base);
+        if t < band_texels {
+            if let Some(c) = map.get_mut(t * layers + k) {
+                *c = c.saturating_add((q + 0.5) as u32);
+            }
+        }
+    };
+    for s in samples {
+        // The layer is chosen once per sample, behind the first depth of the texel the
+        // sample lies in (which the sample itself wrote to in the first pass, so it is
+        // never behind the sample), and its four texels all get the sample's coverage in
+        // that layer.
+        let Some(&first) = d0.get(s.centre as usize) else { continue };
+        let k = layer_of(bounds, s.w - first);
+        let (x0, y0) = s.corner();
+        let (fu, fv) = (s.fu, s.fv);
+        let (gu, gv) = (1.0 - fu, 1.0 - fv);
+        let weights = [gu * gv, fu * gv, gu * fv, fu * fv];
+        let interior = x0 >= 0 && y0 >= 0 && x0 + 1 < r && y0 + 1 < r;
+        // Texels before the band wrap to far past its end.
+        let t = ((y0 * r + x0) as usize).wrapping_sub(base);
+        if interior && t < band_texels && t + res + 1 < band_texels {
+            // All four in the band: two pairs of neighbouring texels, one row apart.
+            for (row, pair) in [(t, [weights[0], weights[1]]), (t + res, [weights[2], weights[3]])] {
+                let texels = &mut map[row * layers..(row + 2) * layers];
+                let amounts = pair.map(|weight| (s.q * weight + 0.5) as u32);
+                for (c, amount) in [k, layers + k].into_iter().zip(amounts) {
+                    texels[c] = texels[c].saturating_add(amount);
+                }
+            }
+        } else if interior {
+            let t = (y0 * r + x0) as usize;
+            for (t, weight) in [t, t + 1, t + res, t + res + 1].into_iter().zip(weights) {
+                add(map, t, k, s.q * weight);
+            }
+        } else {
+            let corners = [(x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)];
+            for ((x, y), weight) in corners.into_iter().zip(weights) {
+                if (0..r).contains(&x) && (0..r).contains(&y) {
+                    add(map, (y * r + x) as usize, k, s.q * weight);
+                }
+            }
+        }
+    }
+}
+
+/// A list of samples in blocks of a fixed size: it grows without copying what it holds.
+#[derive(Debug, Default)]
+struct Blocks(Vec<Vec<Sample>>);
+
+/// Samples in a block (24 KiB).
+const BLOCK: usize = 1024;
+
+impl Blocks {
+    #[inline]
+    fn push(&mut self, s: Sample) {
+        match self.0.last_mut() {
+            Some(block) if block.len() < BLOCK => block.push(s),
+            _ => {
+                let mut block = Vec::with_capacity(BLOCK);
+                block.push(s);
+                self.0.push(block);
+            }
+        }
+    }
+}
+
+/// One chunk's segments, clipped to each face they cross, by face and band: as their
+/// samples where they have few, drawn once for both passes and read in order, or as the
+/// parts themselves.
+struct Bins {
+    /// Face-major, `bands` a face: the samples in each band's rows.
+    samples: Vec<Blocks>,
+    /// Face-major, `bands` a face: the parts binned as parts whose samples may reach each
+    /// band's rows.
+    parts: Vec<Vec<Part>>,
+    /// Per face, the parts that span more than [`MAX_BANDS_PER_PART`] bands.
+    wide: [Vec<Part>; FACE_COUNT],
+    /// Which faces some segment was clipped to, whether or not it has samples in the map:
+    /// those are the faces that get maps.
+    reached: [bool; FACE_COUNT],
+    bands: usize,
+    /// `log2` of the rows in a band.
+    shift: u32,
+    /// Samples this chunk may still record.
+    room: usize,
+}
+
+impl Bins {
+    fn new(bands: usize, rows: usize, room: usize) -> Bins {
+        Bins {
+            samples: (0..FACE_COUNT * bands).map(|_| Blocks::default()).collect(),
+            parts: vec![Vec::new(); FACE_COUNT * bands],
+            wide: Default::default(),
+            reached: [false; FACE_COUNT],
+            bands,
+            shift: rows.trailing_zeros(),
+            room,
+        }
+    }
+
+    /// A segment's part in face `face`.
+    #[inline]
+    fn add(&mut self, raster: &Raster, face: usize, part: Part) {
+        self.reached[face] = true;
+        let res = raster.res;
+        let count = raster.sample_count(part.0, part.1);
+        if count <= MAX_RECORDED_SAMPLES && 2 * count <= self.room {
+            self.room -= 2 * count;
+            let first = face * self.bands;
+            let shift = self.shift;
+            let samples = &mut self.samples;
+            raster.samples(part.0, part.1, |x, y, mass, w| {
+                // The sample goes to the band of its texel and, where its splat's other
+                // row lies in the next or the previous band, to that band too.
+                // As `nearest`, keeping the row.
+                let (cx, cy) = (floor(x), floor(y));
+                if !((0..res as i64).contains(&cx) && (0..res as i64).contains(&cy)) {
+                    return;
+                }
+                let s = Sample::with_centre(cy as usize * res + cx as usize, x, y, mass, w);
+                let centre = (cy as usize) >> shift;
+                samples[first + centre].push(s);
+                let y0 = s.corner().1;
+                for row in [y0, y0 + 1] {
+                    if (0..res as i64).contains(&row) {
+                        let band = (row as usize) >> shift;
+                        if band != centre {
+                            samples[first + band].push(s);
+                        }
+                    }
+                }
+            });
+            return;
+        }
+        let Some((lo, hi)) = row_span(res, part.0, part.1) else { return };
+        let (first, last) = (lo >> self.shift, hi >> self.shift);
+        if last - first >= MAX_BANDS_PER_PART {
+            self.wide[face].push(part);
+        } else {
+            for band in first..=last {
+                self.parts[face * self.bands + band].push(part);
+            }
+        }
+    }
 }
 
 impl LightMaps {
@@ -295,88 +606,79 @@ impl LightMaps {
         let first = (options.layer_thickness * extent).max(1e-6 * (1.0 + hi));
         let bounds: Vec<f32> = (0..=layers).map(|k| first * ((1u64 << k) - 1) as f32).collect();
 
-        // Per-chunk maps merged by minimum and by integer sum, so the maps do not depend on
-        // the thread count.
-        let chunk_len = hair.chunk_len(res * res * 4 * layers);
         // Every point projected once into the face it lies in: most segments have both
-        // ends in one face and need no clipping or division of their own, in either pass.
+        // ends in one face and need no clipping or division of their own, in any pass.
         let projected: Vec<Option<Screen>> =
             hair.points.par_iter().with_min_len(4096).map(|p| raster.project(p.truncate() - light, p.w)).collect();
-        let walk = |chunk: &[Range<u32>], mut emit: &mut dyn FnMut(usize, Screen, Screen)| {
-            for strand in chunk {
-                let at = |i: usize| {
-                    let p = hair.points[i];
-                    (p.truncate() - light, p.w, projected[i])
-                };
-                let mut a = at(strand.start as usize);
-                for i in strand.start as usize + 1..strand.end as usize {
-                    let b = at(i);
-                    raster.faces(a, b, &mut emit);
-                    a = b;
+
+        // Each face is drawn in bands of rows, one task per band writing only its own rows
+        // of the finished maps. Nothing is drawn into per-chunk maps that would have to be
+        // allocated, zeroed and merged; a band's rows stay in cache while it is drawn,
+        // where hair in strand order jumps across the whole face; and each texel is still
+        // the minimum or the integer sum of the same samples whichever task drew them, so
+        // the maps do not depend on the thread count.
+        let rows = band_rows(res, layers);
+        let bands = res.div_ceil(rows);
+        // 0. Which segments reach which band, clipped to the faces they cross.
+        let chunks = bin_chunks(hair);
+        let room = MAX_RECORDED_BYTES / std::mem::size_of::<Sample>() / chunks;
+        let bins: Vec<Bins> = hair
+            .strands
+            .par_chunks(hair.strands.len().div_ceil(chunks).max(1))
+            .map(|chunk| {
+                let mut bins = Bins::new(bands, rows, room);
+                for strand in chunk {
+                    let at = |i: usize| {
+                        let p = hair.points[i];
+                        (p.truncate() - light, p.w, projected[i])
+                    };
+                    let mut a = at(strand.start as usize);
+                    for i in strand.start as usize + 1..strand.end as usize {
+                        let b = at(i);
+                        raster.faces(a, b, |face, pa, pb| bins.add(&raster, face, (pa, pb)));
+                        a = b;
+                    }
                 }
-            }
-        };
+                bins
+            })
+            .collect();
+        let reached: [bool; FACE_COUNT] = std::array::from_fn(|f| bins.iter().any(|b| b.reached[f]));
+        let band_texels = rows * res;
 
         // 1. The nearest depth of the hair's samples per texel.
-        let depth: Faces<f32> = hair
-            .strands
-            .par_chunks(chunk_len)
-            .map(|chunk| {
-                let mut maps: Faces<f32> = Default::default();
-                walk(chunk, &mut |face, a, b| {
-                    let map = maps[face].get(res * res, f32::INFINITY);
-                    raster.samples(a, b, |sx, sy, _, w| {
-                        if let Some(t) = nearest(res, sx, sy) {
-                            map[t] = map[t].min(w);
-                        }
-                    });
-                });
-                maps
-            })
-            .reduce(Default::default, |a, b| merge_faces(a, b, f32::min));
+        let mut depth: [Vec<f32>; FACE_COUNT] =
+            std::array::from_fn(|f| if reached[f] { vec![f32::INFINITY; res * res] } else { Vec::new() });
+        band_tasks(&mut depth, band_texels).into_par_iter().for_each(|(face, band, map)| {
+            let base = band * band_texels;
+            draw(&raster, &bins, face, band, |samples| depth_band(base, map, samples));
+        });
 
         // 2. Coverage per layer behind that depth, in fixed point.
-        let coverage: Faces<u32> = hair
-            .strands
-            .par_chunks(chunk_len)
-            .map(|chunk| {
-                let mut maps: Faces<u32> = Default::default();
-                walk(chunk, &mut |face, a, b| {
-                    let d0 = &depth[face].0;
-                    let map = maps[face].get(res * res * layers, 0);
-                    raster.samples(a, b, |sx, sy, mass, w| {
-                        // The layer is chosen once per sample, behind the first depth of
-                        // the texel the sample lies in (which the sample itself wrote to in
-                        // the first pass, so it is never behind the sample), and its four
-                        // texels all get the sample's coverage in that layer.
-                        let Some(centre) = nearest(res, sx, sy) else { return };
-                        let k = layer_of(&bounds, w - d0[centre]);
-                        let (texels, weights) = bilinear(res, sx, sy);
-                        let q = mass * COVERAGE_SCALE;
-                        for (t, weight) in texels.into_iter().zip(weights) {
-                            let c = &mut map[t * layers + k];
-                            *c = c.saturating_add((q * weight + 0.5) as u32);
-                        }
-                    });
-                });
-                maps
-            })
-            .reduce(Default::default, |a, b| merge_faces(a, b, u32::saturating_add));
+        let mut coverage: [Vec<u32>; FACE_COUNT] =
+            std::array::from_fn(|f| if reached[f] { vec![0; res * res * layers] } else { Vec::new() });
+        band_tasks(&mut coverage, band_texels * layers).into_par_iter().for_each(|(face, band, map)| {
+            let base = band * band_texels;
+            let d0 = &depth[face];
+            draw(&raster, &bins, face, band, |samples| coverage_band(res, layers, &bounds, d0, base, map, samples));
+        });
 
         // Finished: optical depth of the layers up to each one.
         let scale = options.absorption / COVERAGE_SCALE;
         let mut coverage = coverage.into_iter();
         let faces = depth.map(|d| {
-            let c = coverage.next().unwrap_or_default().0;
-            let mut opacity = vec![0.0f32; c.len()];
-            opacity.par_chunks_mut(layers).zip(c.par_chunks(layers)).with_min_len(4096).for_each(|(o, c)| {
+            let mut c = coverage.next().unwrap_or_default();
+            // In place: each texel's sums written over its coverage as `f32` bits, then the
+            // buffer taken as `f32`s (a collect that reuses the allocation), so that no
+            // second map of a face is allocated and faulted in.
+            c.par_chunks_mut(layers).with_min_len(4096).for_each(|texel| {
                 let mut sum = 0u64;
-                for (o, &c) in o.iter_mut().zip(c) {
-                    sum += u64::from(c);
-                    *o = sum as f32 * scale;
+                for c in texel {
+                    sum += u64::from(*c);
+                    *c = (sum as f32 * scale).to_bits();
                 }
             });
-            FaceMaps { depth: if opacity.is_empty() { Vec::new() } else { d.0 }, opacity }
+            let opacity: Vec<f32> = c.into_iter().map(f32::from_bits).collect();
+            FaceMaps { depth: if opacity.is_empty() { Vec::new() } else { d }, opacity }
         });
         LightMaps { light, near, bounds, faces }
     }
@@ -508,15 +810,14 @@ impl DeepOpacityMaps {
                 l.position
             )));
         }
-        // The finished maps of the faces hair reaches (at most six per light), plus the
-        // per-chunk maps while drawing (bounded to half a gigabyte).
+        // The finished maps of the faces hair reaches (at most six per light), plus one
+        // light's bins while it is drawn: recorded samples (bounded), and about two bands'
+        // entries of a part per segment otherwise.
         let res = f64::from(options.resolution);
         let per_light = 6.0 * res * res * 4.0 * (1.0 + f64::from(options.layers));
-        budget::check(
-            "deep-opacity maps",
-            per_light * lights.len() as f64 + f64::from(512u32 << 20),
-            "lower `resolution` or `layers`",
-        )?;
+        let points: usize = occluders.iter().map(|(c, _)| c.points.len()).sum();
+        let bins = MAX_RECORDED_BYTES as f64 + points as f64 * 2.0 * std::mem::size_of::<Part>() as f64;
+        budget::check("deep-opacity maps", per_light * lights.len() as f64 + bins, "lower `resolution` or `layers`")?;
         let hair = WorldStrands::new(occluders, "deep-opacity")?;
         let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair)).collect();
         Ok(DeepOpacityMaps {
