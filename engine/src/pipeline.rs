@@ -737,46 +737,72 @@ fn joint_visibility(
                 gpu.materials.len() - 1
             }
         } as u32;
-        type Strand = (Vec<Vec3>, Vec<[f32; 4]>, Vec<f32>, Vec<[u8; 4]>);
-        let done: Vec<Strand> = (0..curves.strand_count())
-            .into_par_iter()
-            .step_by(step)
-            .map_init(
-                || accelerator.prepare_thread(),
-                |_, s| {
+        // Every kept strand's place in the output, worked out first so that the strands
+        // are written straight into their slices of the frame's arrays: no per-strand
+        // vectors to allocate, collect and copy. Each point's values depend on that point
+        // alone, so they are the same for any thread count.
+        let kept: Vec<usize> = (0..curves.strand_count()).step_by(step).collect();
+        let first = out.points.len();
+        let mut total = 0;
+        for &s in &kept {
+            out.strand_starts.push((first + total) as u32);
+            total += curves.strand(s).len();
+        }
+        out.points.resize(first + total, Vec3::ZERO);
+        out.colours.resize(first + total, [0.0; 4]);
+        out.radii.resize(first + total, 0.0);
+        gpu.point_material.resize(first + total, 0);
+        gpu.transmittance.resize(first + total, [0; 4]);
+        // Work items of `CHUNK` strands: few enough to split cheaply, enough to balance.
+        const CHUNK: usize = 64;
+        let mut items = Vec::with_capacity(kept.len().div_ceil(CHUNK));
+        let (mut points, mut colours, mut radii) =
+            (&mut out.points[first..], &mut out.colours[first..], &mut out.radii[first..]);
+        let (mut materials, mut vis) = (&mut gpu.point_material[first..], &mut gpu.transmittance[first..]);
+        for strands in kept.chunks(CHUNK) {
+            let n: usize = strands.iter().map(|&s| curves.strand(s).len()).sum();
+            let (p, rest) = std::mem::take(&mut points).split_at_mut(n);
+            points = rest;
+            let (c, rest) = std::mem::take(&mut colours).split_at_mut(n);
+            colours = rest;
+            let (r, rest) = std::mem::take(&mut radii).split_at_mut(n);
+            radii = rest;
+            let (m, rest) = std::mem::take(&mut materials).split_at_mut(n);
+            materials = rest;
+            let (v, rest) = std::mem::take(&mut vis).split_at_mut(n);
+            vis = rest;
+            items.push((strands, p, c, r, m, v));
+        }
+        items.into_par_iter().for_each_init(
+            || accelerator.prepare_thread(),
+            |_, (strands, points, colours, radii, materials, vis)| {
+                let mut at = 0;
+                let mut rays = 0;
+                for &s in strands {
+                    let strand = curves.strand(s);
+                    let n = strand.len();
+                    let range = at..at + n;
+                    at += n;
                     let rgba = curves.strand_colours.get(s).copied().unwrap_or([1.0; 4]);
                     let sigma = FibreParams::new(hair.as_ref(), Vec3::new(rgba[0], rgba[1], rgba[2])).sigma_a;
-                    let strand = curves.strand(s);
-                    let pts: Vec<Vec3> = strand.iter().map(|&(p, _)| m.transform_point3(p)).collect();
-                    let radii: Vec<f32> = strand.iter().map(|&(_, r)| r * radius_scale).collect();
-                    let mut rays = 0;
-                    let vis = pts
-                        .iter()
-                        .zip(&radii)
-                        .map(|(&p, &r)| {
-                            let offset = strand_ray_offset(p, r);
-                            let mut t = [0u8; 4];
-                            for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {
-                                *b = lighting
-                                    .light(li, p, offset, &mut rays)
-                                    .map_or(0, |l| transmittance_byte(l.transmittance));
-                            }
-                            t
-                        })
-                        .collect();
-                    (pts, vec![[sigma.x, sigma.y, sigma.z, rgba[3]]; strand.len()], radii, vis)
-                },
-            )
-            .collect();
-        for (pts, colours, radii, vis) in done {
-            out.strand_starts.push(out.points.len() as u32);
-            let n = pts.len();
-            gpu.point_material.extend((0..n).map(|j| if j + 1 == n { index | 1 << 31 } else { index }));
-            out.points.extend(pts);
-            out.colours.extend(colours);
-            out.radii.extend(radii);
-            gpu.transmittance.extend(vis);
-        }
+                    colours[range.clone()].fill([sigma.x, sigma.y, sigma.z, rgba[3]]);
+                    for (j, mat) in materials[range.clone()].iter_mut().enumerate() {
+                        *mat = if j + 1 == n { index | 1 << 31 } else { index };
+                    }
+                    let dest = points[range.clone()].iter_mut().zip(&mut radii[range.clone()]).zip(&mut vis[range]);
+                    for (((p, r), t), &(q, rq)) in dest.zip(strand) {
+                        (*p, *r) = (m.transform_point3(q), rq * radius_scale);
+                        let offset = strand_ray_offset(*p, *r);
+                        // A point has four bytes, one per light (`gpu_model` allows no more).
+                        for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {
+                            *b = lighting
+                                .light(li, *p, offset, &mut rays)
+                                .map_or(0, |l| transmittance_byte(l.transmittance));
+                        }
+                    }
+                }
+            },
+        );
     }
     out.gpu = Some(gpu);
     Ok(out)
