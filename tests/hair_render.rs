@@ -68,6 +68,40 @@ fn hair_behind_a_sphere_is_hidden_and_in_front_is_blended() {
 }
 
 #[test]
+fn hair_the_sphere_hides_is_left_unlit_without_changing_the_image() {
+    // Fibre-shaded hair (lit on the GPU) all round the sphere, half of it behind: the
+    // pipeline does not light the points the sphere hides, and the picture is the same, bit
+    // for bit, as with every point lit (GRSH_NO_OCCLUSION).
+    let script = "red = gr.material({0.8, 0.1, 0.1}, {0, 0, 0}, 0)
+root = gr.node('root')
+ball = gr.sphere('ball')
+ball:set_material(red)
+root:add_child(ball)
+hair = gr.hair('hair', {centre = {0, 0, 0}, radii = {1, 1, 1}, density = 400, segments = 6, length = 0.6,
+                        force = {0, -1, 0}, collision = true, radius = 0.004, colour = {0.5, 0.35, 0.2}})
+root:add_child(hair)
+gr.render(root, 'out.png', 96, 96, {0, 0, 6}, {0, 0, -1}, {0, 1, 0}, 30, {0.3, 0.3, 0.3},
+          {gr.light({3, 4, 10}, {1, 1, 1}, {1, 0, 0})}, {strand_shader = 'fibre'})
+";
+    let s = Scratch::new("occluded");
+    s.write("scene.lua", script);
+    run_ok(s.path(), &["--quiet", "scene.lua"]);
+    let culled = std::fs::read(s.path().join("out.png")).unwrap();
+    let out =
+        grsh().current_dir(s.path()).env("GRSH_NO_OCCLUSION", "1").args(["--quiet", "scene.lua"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let all = std::fs::read(s.path().join("out.png")).unwrap();
+    assert!(culled == all, "leaving hidden hair unlit changed the image");
+    let plain = render("occluded-plain", &script.replace("root:add_child(hair)", ""));
+    let png = Png::read(&s.path().join("out.png"));
+    let changed = (0..96)
+        .flat_map(|y| (0..96).map(move |x| (x, y)))
+        .filter(|&(x, y)| png.pixel(x, y) != plain.pixel(x, y))
+        .count();
+    assert!(changed > 500, "the hair shows in only {changed} pixels");
+}
+
+#[test]
 fn hair_shadows_a_sphere_under_it() {
     // A canopy: a flat scalp above the sphere, its strands standing up and down, lit from
     // above and seen from the side.

@@ -20,6 +20,7 @@ pub mod geometry;
 pub mod image;
 pub mod lighting;
 pub mod obj;
+pub mod occlusion;
 pub mod output;
 pub mod params;
 pub mod pipeline;

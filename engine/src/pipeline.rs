@@ -30,6 +30,7 @@ use crate::fibre::FibreParams;
 use crate::geometry::{CurveSet, Geometry};
 use crate::image::Image;
 use crate::lighting::PointLight;
+use crate::occlusion::DepthBlocks;
 use crate::params::{ParamSpec, ParamValue, StageParams};
 use crate::plugin::{Preset, Registry};
 use crate::progress::Progress;
@@ -576,7 +577,14 @@ fn composited(
     };
     let strands = match gpu_model(plan.strand_shader.as_ref(), compositor, job.lights.len()) {
         Some(model) => {
-            let s = joint_visibility(plan, job, parts, lighting, model)?;
+            // Hair the background hides is not lit, where the compositor hides it too.
+            // GRSH_NO_OCCLUSION lights every point, for checking that this changes nothing
+            // in the image (tests/hair_render.rs).
+            let blocks = compositor
+                .occlusion_reach()
+                .filter(|_| std::env::var_os("GRSH_NO_OCCLUSION").is_none())
+                .map(|r| (DepthBlocks::new(&job.camera, &traced.image), r));
+            let s = joint_visibility(plan, job, parts, lighting, model, blocks.as_ref())?;
             stages.push(("hair visibility", start.elapsed().as_secs_f64()));
             s
         }
@@ -700,6 +708,45 @@ fn gpu_model<'s>(shader: &'s dyn StrandShader, compositor: &dyn StrandCompositor
     shader.gpu_model().filter(|m| compositor.gpu_models().contains(m) && lights <= MAX_GPU_LIGHTS)
 }
 
+/// Whether a strand point is worth lighting.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Seen {
+    Maybe,
+    Hidden,
+}
+
+/// Marks in `seen` the points of one strand (world `points`, `radii`) all of whose
+/// segments the background hides, for a compositor whose fragments reach `reach` pixels
+/// beyond a strand's half diameter. The test is that of the compositor's own culling
+/// with more margin (the strand's half diameter plus `reach` plus a pixel, against the
+/// compositor's at most `reach` less half a pixel) and ten times its depth slack, so that
+/// it never marks a point of a segment the compositor draws.
+fn mark_hidden(blocks: &DepthBlocks, reach: f32, points: &[Vec3], radii: &[f32], seen: &mut Vec<Seen>) {
+    seen.clear();
+    seen.resize(points.len(), Seen::Maybe);
+    if points.len() < 2 {
+        return;
+    }
+    let screen: Vec<_> = points.iter().zip(radii).map(|(&p, &r)| blocks.project(p).map(|s| (s, r))).collect();
+    let segment_hidden = |k: usize| match (screen[k], screen[k + 1]) {
+        (Some((a, ra)), Some((b, rb))) => {
+            let diameter = (2.0 * ra * a.pixels_per_unit).max(2.0 * rb * b.pixels_per_unit);
+            let margin = reach + 0.5 * (diameter + 1.0) + 1.0;
+            blocks.hides((a.x, a.y), (b.x, b.y), margin, a.z.min(b.z), 1e-3)
+        }
+        _ => false,
+    };
+    let mut before = true;
+    let last = points.len() - 1;
+    for (k, s) in seen.iter_mut().enumerate() {
+        let after = k == last || segment_hidden(k);
+        if before && after {
+            *s = Seen::Hidden;
+        }
+        before = after;
+    }
+}
+
 /// World-space strands with what the GPU shades them from, every ⌈1/density⌉-th strand:
 /// per point the radius, the fibre's absorption (in `colours`) and material, and each
 /// light's visibility. [`StrandShader::shade`] is not called.
@@ -709,6 +756,7 @@ fn joint_visibility(
     parts: &HairParts,
     lighting: StrandLighting<'_>,
     model: &str,
+    hidden: Option<&(DepthBlocks, f32)>,
 ) -> Result<LitStrands> {
     let step = (1.0 / job.options.hair_density.clamp(1e-6, 1.0)).round().max(1.0) as usize;
     let accelerator = plan.accelerator.as_ref();
@@ -778,6 +826,7 @@ fn joint_visibility(
             |_, (strands, points, colours, radii, materials, vis)| {
                 let mut at = 0;
                 let mut rays = 0;
+                let mut seen = Vec::new();
                 for &s in strands {
                     let strand = curves.strand(s);
                     let n = strand.len();
@@ -789,9 +838,21 @@ fn joint_visibility(
                     for (j, mat) in materials[range.clone()].iter_mut().enumerate() {
                         *mat = if j + 1 == n { index | 1 << 31 } else { index };
                     }
-                    let dest = points[range.clone()].iter_mut().zip(&mut radii[range.clone()]).zip(&mut vis[range]);
-                    for (((p, r), t), &(q, rq)) in dest.zip(strand) {
+                    for ((p, r), &(q, rq)) in
+                        points[range.clone()].iter_mut().zip(&mut radii[range.clone()]).zip(strand)
+                    {
                         (*p, *r) = (m.transform_point3(q), rq * radius_scale);
+                    }
+                    if let Some((blocks, reach)) = hidden {
+                        mark_hidden(blocks, *reach, &points[range.clone()], &radii[range.clone()], &mut seen);
+                    }
+                    let dest = points[range.clone()].iter().zip(&radii[range.clone()]).zip(&mut vis[range]);
+                    for (j, ((p, r), t)) in dest.enumerate() {
+                        if hidden.is_some() && seen[j] == Seen::Hidden {
+                            // Left unlit: no segment of this point is drawn.
+                            *t = [0; 4];
+                            continue;
+                        }
                         let offset = strand_ray_offset(*p, *r);
                         // A point has four bytes, one per light (`gpu_model` allows no more).
                         for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {

@@ -415,6 +415,15 @@ pub trait StrandCompositor: Send + Sync {
     fn gpu_models(&self) -> &[&str] {
         &[]
     }
+    /// For a compositor that depth-tests strands against the background's depth, so that
+    /// hair behind a surface never shows: how far (pixels) beyond half a strand's projected
+    /// diameter its fragments reach from the centre line, at most. With `Some`, the
+    /// pipeline does not light the points whose segments the background hides (see
+    /// [`crate::occlusion`]); they stay black, and such a compositor shows none of them.
+    /// `None` (the default) lights every point.
+    fn occlusion_reach(&self) -> Option<f32> {
+        None
+    }
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput>;
 }
 

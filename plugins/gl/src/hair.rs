@@ -11,6 +11,7 @@
 use std::time::Instant;
 
 use grsh_engine::glam::{Mat4, Vec3};
+use grsh_engine::occlusion::DepthBlocks;
 use grsh_engine::{Camera, Image, Result, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
 use rayon::prelude::*;
 
@@ -895,111 +896,39 @@ fn sort_filtered(strands: &HairStrands, camera: &Camera, keep: impl Fn(usize) ->
     keyed.into_par_iter().map(|(_, i)| i).collect()
 }
 
-/// Pixels on a side of the blocks [`DepthTiles`] keeps one depth for.
-const DEPTH_TILE: usize = 8;
-
-/// A coarse, conservative picture of the background's depth for culling hair the
-/// background hides: for each block of [`DEPTH_TILE`]² pixels (in GL's row order, row 0
-/// the bottom), the farthest window depth in it (reversed depth: the smallest value). A
-/// segment all of whose fragments would fail the depth test against every pixel they can
-/// touch is not worth drawing: on llvmpipe every segment costs its 4×4 pixel blocks in the
-/// rasteriser whether or not a fragment survives, and in the face demo about half of the
-/// hair lies behind the head.
-pub struct DepthTiles {
-    cols: usize,
-    rows: usize,
-    width: f32,
-    height: f32,
-    farthest: Vec<f32>,
-}
-
-impl DepthTiles {
-    /// From window depths in image row order (row 0 the top), `width` × `height`.
-    pub fn new(window_depth: &[f32], width: u32, height: u32) -> DepthTiles {
-        let (w, h) = (width as usize, height as usize);
-        let cols = w.div_ceil(DEPTH_TILE);
-        let rows = h.div_ceil(DEPTH_TILE);
-        let farthest: Vec<f32> = (0..rows)
-            .into_par_iter()
-            .flat_map_iter(|ty| {
-                let mut out = vec![f32::INFINITY; cols];
-                for gy in ty * DEPTH_TILE..((ty + 1) * DEPTH_TILE).min(h) {
-                    // GL row `gy` is image row `h - 1 - gy`.
-                    let row = &window_depth[(h - 1 - gy) * w..(h - gy) * w];
-                    for (tx, o) in out.iter_mut().enumerate() {
-                        for &d in &row[tx * DEPTH_TILE..((tx + 1) * DEPTH_TILE).min(w)] {
-                            // NaN (no depth) counts as nothing there: it hides nothing.
-                            *o = if d.is_nan() { f32::NEG_INFINITY } else { o.min(d) };
-                        }
-                    }
-                }
-                out
-            })
-            .collect();
-        DepthTiles { cols, rows, width: width as f32, height: height as f32, farthest }
-    }
-
-    /// Whether the background hides everything drawn within `margin` pixels of the box
-    /// from `(x0, y0)` to `(x1, y1)` (GL window pixels) at window depths up to `nearest`.
-    /// A fragment passes the hair's depth test only where it is nearer (greater) than the
-    /// background, and a line's fragments interpolate its end points' depths, so none
-    /// passes where `nearest` is at most the farthest background depth of every block the
-    /// box meets. A little slack keeps the f32 rounding of the GL's own projection on the
-    /// drawing side.
-    #[inline]
-    fn hides(&self, (x0, y0): (f32, f32), (x1, y1): (f32, f32), margin: f32, nearest: f32) -> bool {
-        let lo_x = x0.min(x1) - margin;
-        let hi_x = x0.max(x1) + margin;
-        let lo_y = y0.min(y1) - margin;
-        let hi_y = y0.max(y1) + margin;
-        // Reaching outside the image, or NaN: keep it (the GL clips it, nothing to save).
-        if !(lo_x >= 0.0 && lo_y >= 0.0 && hi_x < self.width && hi_y < self.height) {
-            return false;
-        }
-        let threshold = nearest + 1e-4 * nearest.abs() + 1e-7;
-        let (c0, c1) = ((lo_x as usize) / DEPTH_TILE, ((hi_x as usize) / DEPTH_TILE).min(self.cols - 1));
-        let (r0, r1) = ((lo_y as usize) / DEPTH_TILE, ((hi_y as usize) / DEPTH_TILE).min(self.rows - 1));
-        (r0..=r1).all(|r| self.farthest[r * self.cols + c0..=r * self.cols + c1].iter().all(|&f| f > threshold))
-    }
-}
-
 /// What [`sort_visible_segments_back_to_front`] culls against: the background's depth
-/// blocks, the projection the GL draws with, and how far (pixels) a segment's fragments
-/// may reach beyond its centre line.
+/// blocks, and the width (pixels) of the wide lines drawn, if that is how.
 pub struct Culling<'a> {
-    pub tiles: &'a DepthTiles,
-    pub projection: &'a Projection,
+    pub blocks: &'a DepthBlocks,
     pub line_width: f32,
 }
 
+/// How far beyond half its projected diameter a strand's fragments reach from its centre
+/// line, at most: half the widest wide line, or a ribbon's filter, plus a pixel for the
+/// rasteriser's rounding (see [`sort_visible_segments_back_to_front`]).
+pub const REACH: f32 = 0.5 * MAX_AA_LINE_WIDTH + 1.0;
+
 /// As [`sort_segments_back_to_front`], leaving out the segments the background hides
-/// (see [`DepthTiles`]); the order of those kept is the same.
+/// (see [`grsh_engine::occlusion`]); the order of those kept is the same. On llvmpipe
+/// every segment costs the rasteriser its 4×4 pixel blocks whether or not a fragment
+/// survives the depth test, and in the face demo half the hair lies behind the head.
 pub fn sort_visible_segments_back_to_front(strands: &HairStrands, camera: &Camera, cull: &Culling<'_>) -> Vec<u32> {
-    let m = cull.projection.clip_from_world();
-    let ppu = cull.projection.pixels_per_unit();
-    let (w, h) = (cull.tiles.width, cull.tiles.height);
-    // Each point once: its window position and depth, and the half width its fragments
-    // reach; `None` behind the eye.
+    // Each point once: where it lands and how far its fragments reach (the wide line's
+    // half width, or a ribbon's half extent, see `RIBBON_VS`, plus a pixel); `None`
+    // behind the eye.
     let screen: Vec<Option<(f32, f32, f32, f32)>> = strands
         .points
         .par_iter()
         .enumerate()
         .with_min_len(4096)
-        .map(|(i, p)| {
-            let c = m * p.extend(1.0);
-            if !(c.w > 1e-6) {
-                return None;
-            }
-            let iw = 1.0 / c.w;
-            let diameter = strands.radii.get(i).map_or(0.0, |r| 2.0 * r * ppu * iw);
-            // The wide line's half width, or a ribbon's half extent (see `RIBBON_VS`), plus
-            // a pixel for the rasteriser's rounding.
-            let reach = 0.5 * cull.line_width.max(diameter.max(1.0) + 1.0) + 1.0;
-            Some(((c.x * iw * 0.5 + 0.5) * w, (c.y * iw * 0.5 + 0.5) * h, c.z * iw, reach))
+        .map(|(i, &p)| {
+            let s = cull.blocks.project(p)?;
+            let diameter = strands.radii.get(i).map_or(0.0, |r| 2.0 * r * s.pixels_per_unit);
+            Some((s.x, s.y, s.z, 0.5 * cull.line_width.max(diameter.max(1.0) + 1.0) + 1.0))
         })
         .collect();
     sort_filtered(strands, camera, |i| match (screen[i], screen[i + 1]) {
-        (Some(a), Some(b)) => !cull.tiles.hides((a.0, a.1), (b.0, b.1), a.3.max(b.3), a.2.max(b.2)),
+        (Some(a), Some(b)) => !cull.blocks.hides((a.0, a.1), (b.0, b.1), a.3.max(b.3), a.2.min(b.2), 1e-4),
         _ => true,
     })
 }
@@ -1018,7 +947,8 @@ pub struct HairPass<'c> {
     pub blend: bool,
     /// Near plane distance; hair closer to the eye is clipped.
     pub near: f32,
-    /// Leave out segments the background hides (see [`DepthTiles`]; on by default). The
+    /// Leave out segments the background hides (see [`grsh_engine::occlusion`]; on by
+    /// default). The
     /// image is the same either way; off, for checking that, every segment is drawn.
     pub cull_hidden: bool,
 }
@@ -1089,16 +1019,12 @@ impl<'c> HairPass<'c> {
         let t = Instant::now();
         let order = match input.background.filter(|_| self.cull_hidden) {
             Some(bg) => {
-                let tiles = DepthTiles::new(&self.background.window_depth, bg.width, bg.height);
+                let blocks = DepthBlocks::new(&input.camera, bg);
                 let line_width = match how {
                     WidthDrawing::Lines(width) => width,
                     WidthDrawing::Ribbons => 1.0,
                 };
-                sort_visible_segments_back_to_front(
-                    strands,
-                    &input.camera,
-                    &Culling { tiles: &tiles, projection: &projection, line_width },
-                )
+                sort_visible_segments_back_to_front(strands, &input.camera, &Culling { blocks: &blocks, line_width })
             }
             None => sort_segments_back_to_front(strands, &input.camera),
         };

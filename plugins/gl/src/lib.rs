@@ -100,6 +100,10 @@ impl StrandCompositor for GlCompositor {
         &[fibre::FIBRE_MODEL]
     }
 
+    fn occlusion_reach(&self) -> Option<f32> {
+        Some(hair::REACH)
+    }
+
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput> {
         let started = std::time::Instant::now();
         let ctx = context::thread_context()?;
