@@ -715,7 +715,7 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
     renders.sort_by(f64::total_cmp);
     let median = total[total.len() / 2];
     println!(
-        "interactive frame at {:.3} density (unlit): {:.1} ms best / {:.1} ms median = {:.0} fps (target ≤ 50 ms); \
+        "interactive frame at {:.3} density (unlit): {:.1} ms best / {:.1} ms median = {:.0} fps (target ≥ 30 fps, 33 ms); \
          render {:.1} ms median, snapshot {:.2} ms, 8-bit conversion {:.1} ms; first frame (uploads) {:.1} ms",
         grsh_gr::DEFAULT_PREVIEW_DENSITY,
         total[0] * 1e3,
@@ -727,7 +727,7 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
         first.unwrap_or(f64::NAN) * 1e3
     );
 
-    for (mode, label, target) in [("hair", "Hair Lighting", "≤ 2 s"), ("raytrace", "Ray Trace", "")] {
+    for (mode, label, target) in [("hair", "Hair Lighting", "≤ 0.4 s"), ("raytrace", "Ray Trace", "")] {
         let mut times = Vec::new();
         let mut stages = Vec::new();
         for i in 0..runs {

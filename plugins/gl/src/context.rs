@@ -410,17 +410,36 @@ impl<'c> Framebuffer<'c> {
 
     /// The colour attachment as RGBA8 in GL's row order (row 0 the bottom), into `raw`.
     fn read_raw_rgba8(&self, raw: &mut Vec<[u8; 4]>) -> Result<()> {
+        self.read_raw(raw, [0; 4], gl::RGBA, gl::UNSIGNED_BYTE, "reading colour back")
+    }
+
+    /// The colour attachment as linear floats in GL's row order, into `raw`.
+    fn read_raw_float(&self, raw: &mut Vec<[f32; 4]>) -> Result<()> {
+        self.read_raw(raw, [0.0; 4], gl::RGBA, gl::FLOAT, "reading colour back")
+    }
+
+    /// One attachment (colour for `RGBA`, else depth) in GL's row order into `raw`, as
+    /// `width × height` pixels of `T`, which must be the size of one pixel of `format` in
+    /// components of `kind` (checked: a mismatch is an error, never a write past `raw`).
+    fn read_raw<T: Copy>(&self, raw: &mut Vec<T>, zero: T, format: u32, kind: u32, what: &str) -> Result<()> {
+        let components = if format == gl::RGBA { 4 } else { 1 };
+        let bytes = if kind == gl::UNSIGNED_BYTE { 1 } else { 4 };
+        if size_of::<T>() != components * bytes {
+            return Err(backend_error(format!("{what}: a {}-byte pixel type for this format", size_of::<T>())));
+        }
         self.bind()?;
         let (w, h) = (self.width as usize, self.height as usize);
-        raw.resize(w * h, [0; 4]);
-        // SAFETY: the context is current; `raw` holds w·h RGBA8 pixels, tightly packed
-        // (PACK_ALIGNMENT 4 suits 4-byte pixels).
+        raw.resize(w * h, zero);
+        // SAFETY: the context is current; `raw` holds w·h pixels of the format's size
+        // (checked above), tightly packed (PACK_ALIGNMENT 4 suits pixels of 4 and 16 bytes).
         unsafe {
             gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
-            gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
-            gl::ReadPixels(0, 0, w as i32, h as i32, gl::RGBA, gl::UNSIGNED_BYTE, raw.as_mut_ptr().cast());
+            if format == gl::RGBA {
+                gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
+            }
+            gl::ReadPixels(0, 0, w as i32, h as i32, format, kind, raw.as_mut_ptr().cast());
         }
-        self.ctx.check_error("reading colour back")
+        self.ctx.check_error(what)
     }
 
     /// The depth attachment in window coordinates (`0` = infinitely far, `1` = the near
@@ -433,29 +452,7 @@ impl<'c> Framebuffer<'c> {
 
     /// The depth attachment in window coordinates and GL's row order, into `raw`.
     fn read_raw_window_depth(&self, raw: &mut Vec<f32>) -> Result<()> {
-        self.bind()?;
-        let (w, h) = (self.width as usize, self.height as usize);
-        raw.resize(w * h, 0.0);
-        // SAFETY: the context is current; `raw` holds w·h floats.
-        unsafe {
-            gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
-            gl::ReadPixels(0, 0, w as i32, h as i32, gl::DEPTH_COMPONENT, gl::FLOAT, raw.as_mut_ptr().cast());
-        }
-        self.ctx.check_error("reading depth back")
-    }
-
-    /// The colour attachment as linear floats in GL's row order, into `raw`.
-    fn read_raw_float(&self, raw: &mut Vec<[f32; 4]>) -> Result<()> {
-        self.bind()?;
-        let (w, h) = (self.width as usize, self.height as usize);
-        raw.resize(w * h, [0.0; 4]);
-        // SAFETY: the context is current; `raw` holds w·h RGBA f32 pixels, tightly packed.
-        unsafe {
-            gl::PixelStorei(gl::PACK_ALIGNMENT, 4);
-            gl::ReadBuffer(gl::COLOR_ATTACHMENT0);
-            gl::ReadPixels(0, 0, w as i32, h as i32, gl::RGBA, gl::FLOAT, raw.as_mut_ptr().cast());
-        }
-        self.ctx.check_error("reading colour back")
+        self.read_raw(raw, 0.0, gl::DEPTH_COMPONENT, gl::FLOAT, "reading depth back")
     }
 
     /// Colour and depth as an engine [`Image`]: colour linear as stored (`byte / 255`, or
