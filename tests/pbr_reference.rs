@@ -37,6 +37,9 @@ fn check_scene(name: &str, hair_frame: &str, margin: f64, bias: f64) {
     let script =
         reference::lua_script(&dir.join("scene.json"), &scratch.path().join("out.exr"), 64, 1, hair_frame).unwrap();
     scratch.write("scene.lua", &script);
+    if let Ok(keep) = std::env::var("GRSH_KEEP_PBR_RENDERS") {
+        std::fs::write(Path::new(&keep).join(format!("{name}-{hair_frame}.lua")), &script).unwrap();
+    }
     run_ok(scratch.path(), &["--quiet", "scene.lua"]);
     let ours = Image::read(&scratch.path().join("out.exr")).unwrap();
     let theirs = Image::read(&dir.join("reference.exr")).unwrap();
@@ -186,6 +189,7 @@ fn interactive_rel_mae(name: &str, shader: &str) -> f64 {
         let path = Path::new(&keep).join(format!("{name}-{shader}.png"));
         let options = grsh_engine::image::WriteOptions { transfer: grsh_engine::Transfer::Srgb, ..Default::default() };
         ours.write(&path, &options).unwrap();
+        ours.write(&path.with_extension("exr"), &grsh_engine::image::WriteOptions::default()).unwrap();
     }
     let theirs = Image::read(&dir.join("reference.exr")).unwrap();
     if let Ok(keep) = std::env::var("GRSH_KEEP_PBR_RENDERS") {
@@ -234,22 +238,23 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// Measured 0.379 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
-/// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB):
-/// the lock is still a little dark down its middle and greyer than Mitsuba's. This pins
-/// what is reached, so that it does not slip back; the 0.25 is the ignored test
-/// below.
+/// Measured 0.315 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
+/// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB, and
+/// 0.379 before each pixel saw its own part of a fibre's width, `seen_part` in gl-hair):
+/// the lock is still darker than Mitsuba's towards the tips and greyer (too little
+/// multiple scattering). This pins what is reached, so that it does not slip back; the
+/// issue's 0.25 is the ignored test below.
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
 fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
-    fibre_is_closer_than_seed("swatch", 0.40);
+    fibre_is_closer_than_seed("swatch", 0.33);
 }
 
 #[test]
-#[ignore = "open: the fibre model's swatch is 0.38 from Mitsuba, not under 0.25 (darker down the lock's middle, greyer)"]
+#[ignore = "open: the fibre model's swatch is 0.315 from Mitsuba, not under 0.25 (darker towards the tips, greyer: too little multiple scattering)"]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
     fibre_is_closer_than_seed("swatch", 0.25);
 }

@@ -4,9 +4,9 @@
 //!
 //! This file is the CPU half and the reference statement of the equations; the GL
 //! compositor runs the same equations in GLSL (`plugins/gl/src/fibre.glsl`), each step
-//! numbered the same way ([F1] … [F9]) so that the two can be read side by side, and
-//! `plugins/gl/tests/fibre.rs` checks that a strand drawn by the GPU has the colour this
-//! function gives.
+//! numbered the same way ([F1] … [F10]) so that the two can be read side by side, and
+//! `plugins/gl/tests/ribbons.rs` checks that a strand drawn by the GPU has, averaged
+//! across its width, the colour this function gives.
 //!
 //! With `t` the unit tangent from root to tip, `v` the unit direction to the eye, `l` to
 //! the light, `σa` the absorption per unit fibre radius, `β_m` the longitudinal
@@ -56,8 +56,21 @@
 //! - [F9] Ambient (a uniform environment): `ambient · (a_b + d_b A_b)`, the back-scattered
 //!   part (what goes forward is lost among the strands behind).
 //!
+//! - [F10] Across the fibre (GPU only): [F4]–[F5] give each lobe's light averaged over the
+//!   offset `h ∈ [−1, 1]` across the fibre, which is what a pixel covering the whole
+//!   fibre sees. Hair is about a pixel wide, and a pixel that covers part of a fibre sees
+//!   that part's light: R leaves from a narrow band of `h`, TT and TRT from others. The
+//!   GLSL gives every point four colours, one per quarter of `h`, each lobe weighted by
+//!   Chiang's per-`h` azimuthal term `A_p(h) D(φ − Φ_p(h))` (logistic `D`,
+//!   `Φ_p = 2pγ_t − 2γ_o + pπ`, `h = sin γ_o`, `sin γ_t = h/η′`) averaged over the quarter
+//!   and divided by its mean over the width, so that the quarters average to this file's
+//!   colour; the draw gives each pixel the quarters its box covers. This function is the
+//!   width's average, what the CPU's curve hits and `plugins/gl/tests/ribbons.rs` use.
+//!   Measured on the swatch reference (`tests/pbr_reference.rs`): rel_mae 0.370 → 0.315;
+//!   Mitsuba with `h` drawn at random instead of from the hit goes from 0.234 to 0.360.
+//!
 //! The azimuthal roughness widens only TRT here (R's width in φ is the cylinder's own,
-//! and TT matters for back light, where Karis's fit stays).
+//! and TT matters for back light, where Karis's fit stays); [F10] uses it for all three.
 
 use glam::Vec3;
 

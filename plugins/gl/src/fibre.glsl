@@ -1,7 +1,8 @@
 // The `fibre` strand shading model on the GPU: one invocation per strand point writes
-// its colour, which the ribbon pass then draws. The equations and their numbers [F1] …
-// [F9] are stated in engine/src/fibre.rs, whose `radiance` is the CPU half; keep the two
-// in step (plugins/gl/tests/fibre.rs compares them).
+// its colour averaged across the fibre and its colour in each quarter of the fibre's
+// width, which the ribbon pass then draws. The equations and their numbers [F1] … [F10]
+// are stated in engine/src/fibre.rs, whose `radiance` is the CPU half (the average);
+// keep the two in step (plugins/gl/tests/ribbons.rs compares them).
 #version 450 core
 layout(local_size_x = 64) in;
 layout(std430, binding = 0) readonly buffer Points { float pos[]; };
@@ -11,6 +12,9 @@ layout(std430, binding = 5) readonly buffer Transmittance { uint transmittance[]
 layout(std430, binding = 6) writeonly buffer Shaded { vec4 shaded[]; };
 // The points to shade (those of the segments drawn), `point_count` of them.
 layout(std430, binding = 8) readonly buffer List { uint shade_list[]; };
+// Per point, its colour in each quarter of the fibre's width (see `across_weights`):
+// `bins[4 i + k]` for h in [-1 + k/2, -1/2 + k/2].
+layout(std430, binding = 9) writeonly buffer Bins { vec4 bins[]; };
 uniform uint point_count;
 uniform vec3 eye;
 uniform vec3 ambient;
@@ -59,9 +63,64 @@ float trt_azimuth(float phi, float beta_n) {
     return (logistic_cdf(phi + c, s) - logistic_cdf(phi - c, s)) / (2.0 * c);
 }
 
-// [F1] … [F8]
+// Wraps an angle into [-π, π).
+float wrap_pi(float x) { return x - 2.0 * PI * floor((x + PI) / (2.0 * PI)); }
+
+// The logistic distribution of scale s (unnormalised over [-π, π], which the ratios
+// below do not need).
+float logistic(float x, float s) {
+    float e = exp(-abs(x) / s);
+    return e / (s * (1.0 + e) * (1.0 + e));
+}
+
+// [F10] How R, TT and TRT are spread across the fibre's width. The model above gives
+// each lobe's light averaged over the offset h across the fibre (what a pixel that covers
+// the whole fibre sees); a pixel that sees only part of a fibre about a pixel wide sees
+// the part's own light: R comes from a narrow band of h, TT and TRT from others. Chiang's
+// per-h azimuthal terms N_p(φ, h) = A_p(h) D(φ − Φ_p(h)) (Φ_p = 2pγ_t − 2γ_o + pπ,
+// h = sin γ_o, sin γ_t = h / η′, A_p from the Fresnel factor and the absorption along
+// the path) are evaluated at two offsets in each quarter of the width, and each quarter's
+// weight is its mean over the whole width's: weights that average to 1, so the averaged
+// colour is the model's above and only its distribution across the fibre is new. `phi`
+// is signed, h > 0 lying on the side it turns towards.
+void across_weights(float phi, float sin_o, float ior, float beta_n, vec3 sigma_a, out float w_r[4], out vec3 w_tt[4],
+                    out vec3 w_trt[4]) {
+    float s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow(beta_n, 22.0));
+    float cos_o = sqrt(max(1.0 - sin_o * sin_o, 1e-4));
+    float eta_p = sqrt(max(ior * ior - sin_o * sin_o, 1e-4)) / cos_o;
+    float sin_t = sin_o / ior;
+    float cos_t = sqrt(max(1.0 - sin_t * sin_t, 1e-4));
+    float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
+    float r[8];
+    vec3 tt[8];
+    vec3 trt[8];
+    float sum_r = 0.0;
+    vec3 sum_tt = vec3(0.0);
+    vec3 sum_trt = vec3(0.0);
+    for (int j = 0; j < 8; j++) {
+        float h = -1.0 + (float(j) + 0.5) * 0.25;
+        float gamma_o = asin(h);
+        float gamma_t = asin(clamp(h / eta_p, -1.0, 1.0));
+        float f = schlick(f0, cos_o * cos(gamma_o));
+        vec3 t = exp(-sigma_a * (2.0 * cos(gamma_t) / cos_t));
+        r[j] = f * logistic(wrap_pi(phi + 2.0 * gamma_o), s);
+        tt[j] = (1.0 - f) * (1.0 - f) * t * logistic(wrap_pi(phi - 2.0 * gamma_t + 2.0 * gamma_o - PI), s);
+        trt[j] = (1.0 - f) * (1.0 - f) * f * t * t * logistic(wrap_pi(phi - 4.0 * gamma_t + 2.0 * gamma_o - 2.0 * PI), s);
+        sum_r += r[j];
+        sum_tt += tt[j];
+        sum_trt += trt[j];
+    }
+    for (int k = 0; k < 4; k++) {
+        w_r[k] = sum_r > 1e-20 ? 4.0 * (r[2 * k] + r[2 * k + 1]) / sum_r : 1.0;
+        w_tt[k] = mix(vec3(1.0), 4.0 * (tt[2 * k] + tt[2 * k + 1]) / max(sum_tt, vec3(1e-20)), greaterThan(sum_tt, vec3(1e-20)));
+        w_trt[k] = mix(vec3(1.0), 4.0 * (trt[2 * k] + trt[2 * k + 1]) / max(sum_trt, vec3(1e-20)), greaterThan(sum_trt, vec3(1e-20)));
+    }
+}
+
+// [F1] … [F8], [F10]: the light from `l` averaged across the fibre, and in each quarter of
+// its width (`quarters`, see `across_weights`); `b` is the fibre's across direction (h > 0).
 vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n, vec3 a_f, vec3 a_b, vec3 big_a_b, vec3 t, vec3 v,
-              vec3 l, vec3 e, float tr_in) {
+              vec3 l, vec3 e, float tr_in, vec3 b, out vec3 quarters[4]) {
     float sin_i = clamp(dot(t, l), -1.0, 1.0);
     float sin_o = clamp(dot(t, v), -1.0, 1.0);
     float cos_i = sqrt(max(1.0 - sin_i * sin_i, 0.0));
@@ -95,9 +154,17 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     vec3 n_trt = (1.0 - f_trt) * (1.0 - f_trt) * f_trt
         * exp(-sigma_a * (4.0 * sqrt(max(1.0 - 0.75 * a * a, 0.0)) / cos_t)) * trt_azimuth(acos(cos_phi), beta_n);
     // [F5]
-    vec3 f_s = (vec3(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) / max(cos_d * cos_d, 0.2);
+    float inv_cos2 = 1.0 / max(cos_d * cos_d, 0.2);
+    vec3 f_s = (vec3(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) * inv_cos2;
     float tr = clamp(tr_in, MIN_TRANSMITTANCE, 1.0);
     vec3 single = f_s * tr;
+    // [F10] The azimuth of the light from the eye about the fibre, signed: towards -b
+    // is positive, the sense in which Φ_p above is written.
+    float phi = atan(-dot(lp, b), dot(lp, vp) / max(length(vp), 1e-8));
+    float w_r[4];
+    vec3 w_tt[4];
+    vec3 w_trt[4];
+    across_weights(phi, sin_o, ior, beta_n, sigma_a, w_r, w_tt, w_trt);
     // [F6] (computed once per point by the caller), [F7]
     float n = log(tr) / log(1.0 - STRAND_OPACITY);
     vec3 t_f = D_F * pow(a_f, vec3(n));
@@ -105,6 +172,10 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     // [F8]
     vec3 multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * max(cos_d, 0.2)))
         + max(t_f - vec3(tr), vec3(0.0)) * (a_f + a_b) / (PI * PI);
+    for (int k = 0; k < 4; k++) {
+        vec3 f_k = (vec3(m_r * n_r * w_r[k]) + m_tt * n_tt * w_tt[k] + m_trt * n_trt * w_trt[k]) * inv_cos2;
+        quarters[k] = e * cos_i * (f_k * tr + multiple);
+    }
     return e * cos_i * (single + multiple);
 }
 
@@ -127,10 +198,15 @@ void main() {
     attenuations(sigma_a, m.z, a_f, a_b, big_a_b);
     // [F9]
     vec3 c = ambient * (a_b + D_B * big_a_b);
+    vec3 q[4] = vec3[4](c, c, c, c);
+    // The across direction: h > 0 on the side of t × v (the draw finds it on screen).
+    vec3 across = cross(t, v);
+    float across_len = length(across);
+    vec3 b = across_len > 1e-8 ? across / across_len : vec3(0.0);
     uint bytes = transmittance[i];
     for (int k = 0; k < light_count; k++) {
-        uint b = (bytes >> (8u * uint(k))) & 0xffu;
-        if (b == 0u) {
+        uint byte = (bytes >> (8u * uint(k))) & 0xffu;
+        if (byte == 0u) {
             continue;
         }
         vec3 to_light = light_position[k] - p;
@@ -138,7 +214,15 @@ void main() {
         vec3 f = light_falloff[k];
         float denom = f.x + f.y * d + f.z * d * d;
         vec3 e = denom > 1e-12 ? light_colour[k] / denom : vec3(0.0);
-        c += radiance(sigma_a, m.x, m.y, m.z, m.w, a_f, a_b, big_a_b, t, v, to_light / d, e, float(b - 1u) / 254.0);
+        vec3 lq[4];
+        c += radiance(sigma_a, m.x, m.y, m.z, m.w, a_f, a_b, big_a_b, t, v, to_light / d, e, float(byte - 1u) / 254.0, b, lq);
+        for (int j = 0; j < 4; j++) {
+            q[j] += lq[j];
+        }
     }
-    shaded[i] = vec4(c, sigma_alpha[i].a);
+    float alpha = sigma_alpha[i].a;
+    shaded[i] = vec4(c, alpha);
+    for (int j = 0; j < 4; j++) {
+        bins[4u * i + uint(j)] = vec4(q[j], alpha);
+    }
 }

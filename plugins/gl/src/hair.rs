@@ -125,13 +125,22 @@ layout(std430, binding = 0) readonly buffer Points { float pos[]; };
 layout(std430, binding = 1) readonly buffer Colours { vec4 col[]; };
 layout(std430, binding = 2) readonly buffer Radii { float rad[]; };
 layout(std430, binding = 3) readonly buffer Order { uint seg[]; };
+layout(std430, binding = 9) readonly buffer Bins { vec4 bins[]; };
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
 uniform float pixels_per_unit;
 uniform float opaque;
+uniform vec3 eye;
+// Whether `bins` holds the GPU-shaded colour of each quarter of each fibre's width.
+uniform int use_bins;
 out vec4 v_colour;
+out vec3 v_colour1;
+out vec3 v_colour2;
+out vec3 v_colour3;
 noperspective out float v_across;
 noperspective out float v_half;
+flat out float v_hsign;
+HSIGN
 // The points buffer starts with one unused point (see `RibbonDrawer::upload_strands`).
 vec3 P(uint i) { uint k = 3u * (i + 1u); return vec3(pos[k], pos[k + 1u], pos[k + 2u]); }
 void main() {
@@ -146,8 +155,18 @@ void main() {
     vec4 b = clip_from_world * vec4(P(i0 + 1u), 1.0);
     vec4 me = end == 1u ? b : a;
     v_colour = vec4(col[i].rgb, mix(col[i].a, 1.0, opaque));
+    v_colour1 = v_colour.rgb;
+    v_colour2 = v_colour.rgb;
+    v_colour3 = v_colour.rgb;
+    if (use_bins != 0) {
+        v_colour.rgb = bins[4u * i].rgb;
+        v_colour1 = bins[4u * i + 1u].rgb;
+        v_colour2 = bins[4u * i + 2u].rgb;
+        v_colour3 = bins[4u * i + 3u].rgb;
+    }
     v_across = 0.0;
     v_half = 0.0;
+    v_hsign = 1.0;
     // A segment reaching behind the eye is left out (the lines were clipped; hair that
     // close to the eye is rare and would be a blur of one strand).
     if (a.w <= 1e-6 || b.w <= 1e-6) {
@@ -163,6 +182,7 @@ void main() {
     gl_Position = me + vec4(nrm * (side * extent) * 2.0 / viewport * me.w, 0.0, 0.0);
     v_across = side * extent;
     v_half = 0.5 * width;
+    v_hsign = across_sign(P(i0), P(i0 + 1u), rad[i], b, nrm);
 }
 "#;
 
@@ -172,8 +192,12 @@ void main() {
 /// what covers less than half a pixel would lose every strand thinner than that.
 const RIBBON_FS: &str = r#"#version 450 core
 in vec4 v_colour;
+in vec3 v_colour1;
+in vec3 v_colour2;
+in vec3 v_colour3;
 noperspective in float v_across;
 noperspective in float v_half;
+flat in float v_hsign;
 out vec4 frag;
 COVERAGE
 void main() {
@@ -182,7 +206,8 @@ void main() {
     if (coverage <= 0.0) {
         discard;
     }
-    frag = vec4(v_colour.rgb, v_colour.a * coverage);
+    vec3 rgb = seen_part(v_across, v_half, v_hsign, v_colour.rgb, v_colour1, v_colour2, v_colour3);
+    frag = vec4(rgb, v_colour.a * coverage);
 }
 "#;
 
@@ -204,19 +229,31 @@ layout(location = 0) in vec3 previous;
 layout(location = 1) in vec3 position;
 layout(location = 2) in vec4 colour;
 layout(location = 3) in float radius;
+layout(location = 4) in vec4 colour1;
+layout(location = 5) in vec4 colour2;
+layout(location = 6) in vec4 colour3;
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
 uniform float pixels_per_unit;
 uniform float opaque;
+uniform vec3 eye;
 out vec4 v_colour;
+out vec3 v_colour1;
+out vec3 v_colour2;
+out vec3 v_colour3;
 noperspective out float v_half;
 flat out vec2 v_origin;
 flat out vec2 v_normal;
+flat out float v_hsign;
+HSIGN
 void main() {
     vec4 a = clip_from_world * vec4(previous, 1.0);
     vec4 b = clip_from_world * vec4(position, 1.0);
     gl_Position = b;
     v_colour = vec4(colour.rgb, mix(colour.a, 1.0, opaque));
+    v_colour1 = colour1.rgb;
+    v_colour2 = colour2.rgb;
+    v_colour3 = colour3.rgb;
     float width = b.w > 1e-6 ? 2.0 * radius * pixels_per_unit / b.w : 0.0;
     v_half = 0.5 * width;
     // The previous point behind the eye: its direction from the part in front.
@@ -230,14 +267,19 @@ void main() {
     vec2 dir = len > 1e-6 ? d / len : vec2(1.0, 0.0);
     v_origin = sb;
     v_normal = vec2(-dir.y, dir.x);
+    v_hsign = across_sign(previous, position, radius, b, v_normal);
 }
 "#;
 
 const AA_LINE_FS: &str = r#"#version 450 core
 in vec4 v_colour;
+in vec3 v_colour1;
+in vec3 v_colour2;
+in vec3 v_colour3;
 noperspective in float v_half;
 flat in vec2 v_origin;
 flat in vec2 v_normal;
+flat in float v_hsign;
 out vec4 frag;
 COVERAGE
 void main() {
@@ -245,11 +287,13 @@ void main() {
     // cosine of the angle to the major axis (the normal's larger component).
     float minor = max(abs(v_normal.x), abs(v_normal.y));
     float across = dot(gl_FragCoord.xy - v_origin, v_normal) / minor;
-    float coverage = covered(across, v_half / minor);
+    float half_width = v_half / minor;
+    float coverage = covered(across, half_width);
     if (coverage <= 0.0) {
         discard;
     }
-    frag = vec4(v_colour.rgb, v_colour.a * coverage);
+    vec3 rgb = seen_part(across, half_width, v_hsign, v_colour.rgb, v_colour1, v_colour2, v_colour3);
+    frag = vec4(rgb, v_colour.a * coverage);
 }
 "#;
 
@@ -260,15 +304,51 @@ const MAX_AA_LINE_WIDTH: f32 = 8.0;
 
 /// The coverage of a pixel whose centre lies `d` pixels from a strand's centre line, the
 /// strand `half_width` pixels wide each side: the overlap of the pixel's one-pixel box
-/// across the line with the strand drawn at least one pixel wide, scaled by the strand's
-/// width where it is thinner. It sums to the strand's width over the pixels across it
-/// wherever the centre falls, so strands thinner than a pixel fade with their width
-/// rather than vanish; and because a thin strand is spread as a one-pixel tent, the
-/// centroid of a column follows the centre line exactly (the strand's own narrower box
-/// would move it in steps of up to a quarter pixel for a half-pixel strand, which
-/// `plugins/gl/tests/ribbons.rs` checks). Zero beyond `max(half_width, 0.5) + 0.5`.
+/// across the line with the strand, which is what a box pixel filter (the path tracer's,
+/// Mitsuba's) gives. It sums to the strand's width over the pixels across it wherever the
+/// centre falls, and it is continuous in the strand's position, so a moving or tilted
+/// strand fades from pixel to pixel without steps. It once spread strands thinner than a
+/// pixel as a one-pixel tent, which moves a column's centroid exactly with the centre
+/// line but blurs every fibre over two pixels: next to Mitsuba's lock of hair
+/// (`tests/pbr_reference.rs`) the box is closer per pixel (rel_mae 0.315 against 0.330
+/// with the quarters of `seen_part`, 0.370 against 0.378 without). Zero beyond
+/// `half_width + 0.5`.
 const COVERAGE: &str = r#"float covered(float d, float half_width) {
-    return clamp(max(half_width, 0.5) + 0.5 - abs(d), 0.0, 1.0) * min(2.0 * half_width, 1.0);
+    return clamp(min(d + half_width, 0.5) - max(d - half_width, -0.5), 0.0, 1.0);
+}
+// The colour of the part of the fibre the pixel covers: the pixel whose centre lies `d`
+// from the centre line sees the offsets h (-1 to 1 across the fibre, `sign` saying which
+// way h grows on screen) between its box's edges, and the fibre's colour is given per
+// quarter of h (`c0` at h in [-1, -1/2] ... `c3` at [1/2, 1]), each weighed by how much
+// of it the pixel sees. A pixel that sees the whole fibre gets the quarters' mean.
+vec3 seen_part(float d, float half_width, float sign, vec3 c0, vec3 c1, vec3 c2, vec3 c3) {
+    float inv = 1.0 / max(half_width, 1e-6);
+    float a = clamp((d - 0.5) * inv, -1.0, 1.0) * sign;
+    float b = clamp((d + 0.5) * inv, -1.0, 1.0) * sign;
+    float lo = min(a, b);
+    float hi = max(a, b);
+    vec4 w = max(min(vec4(hi), vec4(-0.5, 0.0, 0.5, 1.0)) - max(vec4(lo), vec4(-1.0, -0.5, 0.0, 0.5)), vec4(0.0));
+    float total = w.x + w.y + w.z + w.w;
+    return total > 1e-6 ? (c0 * w.x + c1 * w.y + c2 * w.z + c3 * w.w) / total : 0.25 * (c0 + c1 + c2 + c3);
+}"#;
+
+/// Which way the fibre's across offset h grows on screen, for `seen_part`: the GPU fibre
+/// model gives h > 0 on the side of `t × v` (tangent from `p0` to `p1`, `v` towards the
+/// eye), and this projects that direction at `p1` (clip position `c1`) to see whether it
+/// points along the screen normal `normal` (+1) or against it (-1).
+const HSIGN: &str = r#"float across_sign(vec3 p0, vec3 p1, float radius, vec4 c1, vec2 normal) {
+    vec3 side = cross(p1 - p0, eye - p1);
+    float len = length(side);
+    if (len < 1e-12 || c1.w <= 1e-6) {
+        return 1.0;
+    }
+    vec3 q = p1 + side / len * max(radius, 1e-4 * length(eye - p1));
+    vec4 cq = clip_from_world * vec4(q, 1.0);
+    if (cq.w <= 1e-6) {
+        return 1.0;
+    }
+    vec2 s = (cq.xy / cq.w - c1.xy / c1.w) * viewport;
+    return dot(s, normal) >= 0.0 ? 1.0 : -1.0;
 }"#;
 
 /// A triangle that covers the viewport, from `gl_VertexID` alone.
@@ -443,6 +523,8 @@ const SHADED: usize = 6;
 const INDICES: usize = 7;
 /// The points the fibre pass shades: those of the segments drawn.
 const SHADE_LIST: usize = 8;
+/// The GPU-shaded colours per quarter of each fibre's width (four vec4s a point).
+const SHADED_BINS: usize = 9;
 
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
@@ -468,15 +550,25 @@ pub(crate) enum WidthDrawing {
 impl<'c> RibbonDrawer<'c> {
     pub fn new(ctx: &'c GlContext) -> Result<RibbonDrawer<'c>> {
         let mut range = [1.0f32; 2];
-        let program = Program::new(ctx, "hair ribbon", RIBBON_VS, &RIBBON_FS.replace("COVERAGE", COVERAGE))?;
+        let program = Program::new(
+            ctx,
+            "hair ribbon",
+            &RIBBON_VS.replace("HSIGN", HSIGN),
+            &RIBBON_FS.replace("COVERAGE", COVERAGE),
+        )?;
         // SAFETY: the context is current (Program::new made it so); two floats are written.
         unsafe { gl::GetFloatv(gl::ALIASED_LINE_WIDTH_RANGE, range.as_mut_ptr()) };
         Ok(RibbonDrawer {
             ctx,
             program,
-            lines: Program::new(ctx, "hair wide line", AA_LINE_VS, &AA_LINE_FS.replace("COVERAGE", COVERAGE))?,
+            lines: Program::new(
+                ctx,
+                "hair wide line",
+                &AA_LINE_VS.replace("HSIGN", HSIGN),
+                &AA_LINE_FS.replace("COVERAGE", COVERAGE),
+            )?,
             fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
-            buffers: Buffers::new(ctx, 9)?,
+            buffers: Buffers::new(ctx, 10)?,
             max_line_width: range[1],
         })
     }
@@ -616,6 +708,9 @@ impl<'c> RibbonDrawer<'c> {
             gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED]);
             gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED as u32, self.buffers.buffers[SHADED]);
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED_BINS]);
+            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (64 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
+            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED_BINS as u32, self.buffers.buffers[SHADED_BINS]);
             gl::UseProgram(p.id);
             gl::Uniform1ui(p.uniform("point_count"), list.len() as u32);
             gl::Uniform3fv(p.uniform("eye"), 1, g.eye.to_array().as_ptr());
@@ -650,7 +745,7 @@ impl<'c> RibbonDrawer<'c> {
         let p = &self.lines;
         let (w, h) = projection.size();
         let b = &self.buffers.buffers;
-        let colours = if shaded { b[SHADED] } else { b[COLOURS] };
+        let colours = if shaded { b[SHADED_BINS] } else { b[COLOURS] };
         // SAFETY: the context is current; the attributes read the uploaded buffers (the
         // points with their one-point prefix, so `previous` at vertex i is point i - 1 and
         // `position` point i), and the index buffer holds `2 * segments` indices of points.
@@ -665,16 +760,23 @@ impl<'c> RibbonDrawer<'c> {
             );
             gl::Uniform2f(p.uniform("viewport"), w as f32, h as f32);
             gl::Uniform1f(p.uniform("pixels_per_unit"), projection.pixels_per_unit());
+            gl::Uniform3fv(p.uniform("eye"), 1, projection.eye().to_array().as_ptr());
             gl::BindVertexArray(self.buffers.vao);
             gl::BindBuffer(gl::ARRAY_BUFFER, b[POINTS]);
             gl::VertexAttribPointer(0, 3, gl::FLOAT, gl::FALSE, 12, std::ptr::null());
             gl::VertexAttribPointer(1, 3, gl::FLOAT, gl::FALSE, 12, 12 as *const _);
+            // Shaded colours come a quarter of the fibre's width each (four vec4s a
+            // point); other colours are one per point, the same across the fibre.
             gl::BindBuffer(gl::ARRAY_BUFFER, colours);
-            gl::VertexAttribPointer(2, 4, gl::FLOAT, gl::FALSE, 16, std::ptr::null());
+            let stride = if shaded { 64 } else { 16 };
+            for (a, quarter) in [(2u32, 0usize), (4, 1), (5, 2), (6, 3)] {
+                let offset = if shaded { 16 * quarter } else { 0 };
+                gl::VertexAttribPointer(a, 4, gl::FLOAT, gl::FALSE, stride, offset as *const _);
+            }
             gl::BindBuffer(gl::ARRAY_BUFFER, b[RADII]);
             gl::VertexAttribPointer(3, 1, gl::FLOAT, gl::FALSE, 4, std::ptr::null());
             gl::BindBuffer(gl::ARRAY_BUFFER, 0);
-            for a in 0..4 {
+            for a in 0..7 {
                 gl::EnableVertexAttribArray(a);
             }
             gl::BindBuffer(gl::ELEMENT_ARRAY_BUFFER, b[INDICES]);
@@ -690,7 +792,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::LineWidth(width);
             gl::DrawElements(gl::LINES, (2 * segments) as i32, gl::UNSIGNED_INT, std::ptr::null());
             gl::LineWidth(1.0);
-            for a in 0..4 {
+            for a in 0..7 {
                 gl::DisableVertexAttribArray(a);
             }
             gl::BindVertexArray(0);
@@ -702,7 +804,7 @@ impl<'c> RibbonDrawer<'c> {
     }
 
     /// Draws `segments` sorted segments as ribbons.
-    pub fn draw(&self, projection: &Projection, blend: Blend, segments: usize) -> Result<()> {
+    pub fn draw(&self, projection: &Projection, blend: Blend, segments: usize, shaded: bool) -> Result<()> {
         self.ctx.make_current()?;
         let p = &self.program;
         let (w, h) = projection.size();
@@ -719,6 +821,7 @@ impl<'c> RibbonDrawer<'c> {
             );
             gl::Uniform2f(p.uniform("viewport"), w as f32, h as f32);
             gl::Uniform1f(p.uniform("pixels_per_unit"), projection.pixels_per_unit());
+            gl::Uniform3fv(p.uniform("eye"), 1, projection.eye().to_array().as_ptr());
             gl::Enable(gl::DEPTH_TEST);
             gl::DepthFunc(gl::GREATER);
             // Ribbons always blend their coverage; opaque strands also write their depth
@@ -728,6 +831,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
             let opaque = blend == Blend::Opaque;
             gl::Uniform1f(p.uniform("opaque"), if opaque { 1.0 } else { 0.0 });
+            gl::Uniform1i(p.uniform("use_bins"), i32::from(shaded));
             gl::DepthMask(if opaque { gl::TRUE } else { gl::FALSE });
             gl::BindVertexArray(self.buffers.vao);
             gl::DrawArrays(gl::TRIANGLES, 0, (segments * 6) as i32);
@@ -1064,7 +1168,7 @@ impl<'c> HairPass<'c> {
                 WidthDrawing::Lines(width) => {
                     self.ribbons.draw_lines(&projection, blend, order.len(), width, strands.gpu.is_some())?
                 }
-                WidthDrawing::Ribbons => self.ribbons.draw(&projection, blend, order.len())?,
+                WidthDrawing::Ribbons => self.ribbons.draw(&projection, blend, order.len(), strands.gpu.is_some())?,
             }
         } else {
             self.lines.draw_segments(&clip_from_world, blend, order.len() * 2)?;

@@ -51,6 +51,11 @@ impl Projection {
     }
 
     /// The image size in pixels.
+    /// Where the eye is, in world space.
+    pub fn eye(&self) -> Vec3 {
+        self.camera.eye.as_vec3()
+    }
+
     pub fn size(&self) -> (u32, u32) {
         (self.width, self.height)
     }

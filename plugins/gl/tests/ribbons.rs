@@ -76,8 +76,12 @@ fn a_strand_covers_its_width_of_each_column_at_sub_pixel_widths() {
     }
 }
 
-/// The centroid of a tilted strand's columns, against a straight line fitted to them:
-/// a stair-stepped edge moves in whole-pixel jumps, an anti-aliased one smoothly.
+/// The centroid of a tilted strand's columns against a straight line fitted to them (the
+/// worst jump from one column to the next beyond the line's slope): a stair-stepped edge
+/// moves in whole-pixel jumps, an anti-aliased one in small steps. The box filter lets a
+/// strand thinner than a pixel stay in one row for a while (its centroid is continuous in
+/// its position, not linear), so the jumps, not the distance from the line, are what
+/// tell the two apart.
 fn centroid_residual(out: &HairOutput) -> (f32, f32) {
     let c = columns(out);
     let n = c.len() as f32;
@@ -89,7 +93,7 @@ fn centroid_residual(out: &HairOutput) -> (f32, f32) {
         sxx += (i as f32 - mx).powi(2);
     }
     let slope = sxy / sxx;
-    let worst = c.iter().enumerate().map(|(i, p)| (p.1 - (my + slope * (i as f32 - mx))).abs()).fold(0.0, f32::max);
+    let worst = c.windows(2).map(|w| (w[1].1 - w[0].1 - slope).abs()).fold(0.0, f32::max);
     let sums: Vec<f32> = c.iter().map(|p| p.0).collect();
     let mean = sums.iter().sum::<f32>() / n;
     let spread = sums.iter().map(|s| (s - mean).abs() / mean).fold(0.0, f32::max);
@@ -103,13 +107,13 @@ fn a_slightly_rotated_strand_has_no_stair_steps() {
     for width in [0.5f32, 1.2, 2.5] {
         let out = render(&ctx, &strand(width, (-40.0, -3.0), (40.0, 3.3), true));
         let (residual, spread) = centroid_residual(&out);
-        assert!(residual < 0.1, "width {width}: the centre line wanders {residual} px from straight");
+        assert!(residual < 0.2, "width {width}: the centre line jumps {residual} px from one column to the next");
         assert!(spread < 0.1, "width {width}: column coverage varies by {spread}");
     }
     // The check sees the seed's stair steps.
     let lines = render(&ctx, &strand(1.0, (-40.0, -3.0), (40.0, 3.3), false));
     let (residual, _) = centroid_residual(&lines);
-    assert!(residual > 0.3, "1-pixel lines should step: {residual}");
+    assert!(residual > 0.5, "1-pixel lines should step: {residual}");
 }
 
 #[test]
@@ -161,7 +165,11 @@ fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
             transmittance: vec![tb; 3],
         });
         let out = render(&ctx, &s);
-        let got = out.image.pixel(W / 2, H / 2);
+        // The fibre's colour averaged across its width: the middle column's pixels over
+        // the strand's coverage of the column (its width over the cosine of its tilt), as
+        // each pixel shows only the part of the fibre it covers.
+        let covered = 12.0 * (30.0f32.powi(2) + 4.0f32.powi(2)).sqrt() / 30.0;
+        let got = (0..H).map(|y| out.image.pixel(W / 2, y)).sum::<Vec3>() / covered;
         // The CPU half, as the ray tracer's curve hits call it.
         let p = pts[1];
         let samples: Vec<LightSample> = [light, back]
