@@ -12,9 +12,10 @@ layout(std430, binding = 5) readonly buffer Transmittance { uint transmittance[]
 layout(std430, binding = 6) writeonly buffer Shaded { vec4 shaded[]; };
 // The points to shade (those of the segments drawn), `point_count` of them.
 layout(std430, binding = 8) readonly buffer List { uint shade_list[]; };
-// Per point, its colour in each quarter of the fibre's width (see `across_weights`):
-// `bins[4 i + k]` for h in [-1 + k/2, -1/2 + k/2].
-layout(std430, binding = 9) writeonly buffer Bins { vec4 bins[]; };
+// Per point, its colour in each quarter of the fibre's width (see `across_weights`) over
+// its averaged colour, three floats a quarter: `quarters[12 i + 3 k + channel]` for h in
+// [-1 + k/2, -1/2 + k/2].
+layout(std430, binding = 9) writeonly buffer Quarters { float quarters[]; };
 uniform uint point_count;
 uniform vec3 eye;
 uniform vec3 ambient;
@@ -79,48 +80,89 @@ float logistic(float x, float s) {
 // the part's own light: R comes from a narrow band of h, TT and TRT from others. Chiang's
 // per-h azimuthal terms N_p(φ, h) = A_p(h) D(φ − Φ_p(h)) (Φ_p = 2pγ_t − 2γ_o + pπ,
 // h = sin γ_o, sin γ_t = h / η′, A_p from the Fresnel factor and the absorption along
-// the path) are evaluated at two offsets in each quarter of the width, and each quarter's
+// the path, D logistic) are averaged over each quarter of the width, and each quarter's
 // weight is its mean over the whole width's: weights that average to 1, so the averaged
-// colour is the model's above and only its distribution across the fibre is new. `phi`
-// is signed, h > 0 lying on the side it turns towards.
-void across_weights(float phi, float sin_o, float ior, float beta_n, vec3 sigma_a, out float w_r[4], out vec3 w_tt[4],
-                    out vec3 w_trt[4]) {
-    float s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow(beta_n, 22.0));
+// colour is the model's above and only its distribution across the fibre is new.
+//
+// What depends on the eye alone is worked out once per point (`Across`): the angles at
+// the quarters' edges and A_p at their middles. Per light, D is averaged over a quarter
+// as if Φ_p were linear in h there: the logistic's CDF difference between the edges over
+// their difference in angle, which follows R's narrow band exactly where sampling would
+// miss it.
+struct Across {
+    float gamma_o[5];
+    float gamma_t[5];
+    float a_r[4];
+    vec3 a_tt[4];
+    vec3 a_trt[4];
+    float s;
+};
+
+Across across_terms(float sin_o, float ior, float beta_n, vec3 sigma_a) {
+    Across x;
+    x.s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow(beta_n, 22.0));
     float cos_o = sqrt(max(1.0 - sin_o * sin_o, 1e-4));
     float eta_p = sqrt(max(ior * ior - sin_o * sin_o, 1e-4)) / cos_o;
     float sin_t = sin_o / ior;
     float cos_t = sqrt(max(1.0 - sin_t * sin_t, 1e-4));
     float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
-    float r[8];
-    vec3 tt[8];
-    vec3 trt[8];
+    for (int e = 0; e < 5; e++) {
+        float h = -1.0 + 0.5 * float(e);
+        x.gamma_o[e] = asin(h);
+        x.gamma_t[e] = asin(clamp(h / eta_p, -1.0, 1.0));
+    }
+    for (int k = 0; k < 4; k++) {
+        float h = -0.75 + 0.5 * float(k);
+        float f = schlick(f0, cos_o * sqrt(1.0 - h * h));
+        float g_t = asin(clamp(h / eta_p, -1.0, 1.0));
+        vec3 t = exp(-sigma_a * (2.0 * cos(g_t) / cos_t));
+        x.a_r[k] = f;
+        x.a_tt[k] = (1.0 - f) * (1.0 - f) * t;
+        x.a_trt[k] = x.a_tt[k] * f * t;
+    }
+    return x;
+}
+
+// The mean of the logistic D(φ − Φ_p(h)) over quarter k, for lobe p.
+float quarter_mean(Across x, float phi, int p, int k) {
+    float fp = float(p);
+    float x0 = phi - (2.0 * fp * x.gamma_t[k] - 2.0 * x.gamma_o[k] + fp * PI);
+    float x1 = phi - (2.0 * fp * x.gamma_t[k + 1] - 2.0 * x.gamma_o[k + 1] + fp * PI);
+    float shift = wrap_pi(0.5 * (x0 + x1)) - 0.5 * (x0 + x1);
+    x0 += shift;
+    x1 += shift;
+    if (abs(x1 - x0) < 1e-4) {
+        return logistic(0.5 * (x0 + x1), x.s);
+    }
+    return (logistic_cdf(x1, x.s) - logistic_cdf(x0, x.s)) / (x1 - x0);
+}
+
+void across_weights(Across x, float phi, out float w_r[4], out vec3 w_tt[4], out vec3 w_trt[4]) {
+    float r[4];
+    vec3 tt[4];
+    vec3 trt[4];
     float sum_r = 0.0;
     vec3 sum_tt = vec3(0.0);
     vec3 sum_trt = vec3(0.0);
-    for (int j = 0; j < 8; j++) {
-        float h = -1.0 + (float(j) + 0.5) * 0.25;
-        float gamma_o = asin(h);
-        float gamma_t = asin(clamp(h / eta_p, -1.0, 1.0));
-        float f = schlick(f0, cos_o * cos(gamma_o));
-        vec3 t = exp(-sigma_a * (2.0 * cos(gamma_t) / cos_t));
-        r[j] = f * logistic(wrap_pi(phi + 2.0 * gamma_o), s);
-        tt[j] = (1.0 - f) * (1.0 - f) * t * logistic(wrap_pi(phi - 2.0 * gamma_t + 2.0 * gamma_o - PI), s);
-        trt[j] = (1.0 - f) * (1.0 - f) * f * t * t * logistic(wrap_pi(phi - 4.0 * gamma_t + 2.0 * gamma_o - 2.0 * PI), s);
-        sum_r += r[j];
-        sum_tt += tt[j];
-        sum_trt += trt[j];
+    for (int k = 0; k < 4; k++) {
+        r[k] = x.a_r[k] * quarter_mean(x, phi, 0, k);
+        tt[k] = x.a_tt[k] * quarter_mean(x, phi, 1, k);
+        trt[k] = x.a_trt[k] * quarter_mean(x, phi, 2, k);
+        sum_r += r[k];
+        sum_tt += tt[k];
+        sum_trt += trt[k];
     }
     for (int k = 0; k < 4; k++) {
-        w_r[k] = sum_r > 1e-20 ? 4.0 * (r[2 * k] + r[2 * k + 1]) / sum_r : 1.0;
-        w_tt[k] = mix(vec3(1.0), 4.0 * (tt[2 * k] + tt[2 * k + 1]) / max(sum_tt, vec3(1e-20)), greaterThan(sum_tt, vec3(1e-20)));
-        w_trt[k] = mix(vec3(1.0), 4.0 * (trt[2 * k] + trt[2 * k + 1]) / max(sum_trt, vec3(1e-20)), greaterThan(sum_trt, vec3(1e-20)));
+        w_r[k] = sum_r > 1e-20 ? 4.0 * r[k] / sum_r : 1.0;
+        w_tt[k] = mix(vec3(1.0), 4.0 * tt[k] / max(sum_tt, vec3(1e-20)), greaterThan(sum_tt, vec3(1e-20)));
+        w_trt[k] = mix(vec3(1.0), 4.0 * trt[k] / max(sum_trt, vec3(1e-20)), greaterThan(sum_trt, vec3(1e-20)));
     }
 }
 
 // [F1] … [F8], [F10]: the light from `l` averaged across the fibre, and in each quarter of
 // its width (`quarters`, see `across_weights`); `b` is the fibre's across direction (h > 0).
 vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n, vec3 a_f, vec3 a_b, vec3 big_a_b, vec3 t, vec3 v,
-              vec3 l, vec3 e, float tr_in, vec3 b, out vec3 quarters[4]) {
+              vec3 l, vec3 e, float tr_in, vec3 b, Across x, out vec3 quarters[4]) {
     float sin_i = clamp(dot(t, l), -1.0, 1.0);
     float sin_o = clamp(dot(t, v), -1.0, 1.0);
     float cos_i = sqrt(max(1.0 - sin_i * sin_i, 0.0));
@@ -164,7 +206,7 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     float w_r[4];
     vec3 w_tt[4];
     vec3 w_trt[4];
-    across_weights(phi, sin_o, ior, beta_n, sigma_a, w_r, w_tt, w_trt);
+    across_weights(x, phi, w_r, w_tt, w_trt);
     // [F6] (computed once per point by the caller), [F7]
     float n = log(tr) / log(1.0 - STRAND_OPACITY);
     vec3 t_f = D_F * pow(a_f, vec3(n));
@@ -203,6 +245,7 @@ void main() {
     vec3 across = cross(t, v);
     float across_len = length(across);
     vec3 b = across_len > 1e-8 ? across / across_len : vec3(0.0);
+    Across x = across_terms(clamp(dot(t, v), -1.0, 1.0), m.z, m.w, sigma_a);
     uint bytes = transmittance[i];
     for (int k = 0; k < light_count; k++) {
         uint byte = (bytes >> (8u * uint(k))) & 0xffu;
@@ -215,7 +258,7 @@ void main() {
         float denom = f.x + f.y * d + f.z * d * d;
         vec3 e = denom > 1e-12 ? light_colour[k] / denom : vec3(0.0);
         vec3 lq[4];
-        c += radiance(sigma_a, m.x, m.y, m.z, m.w, a_f, a_b, big_a_b, t, v, to_light / d, e, float(byte - 1u) / 254.0, b, lq);
+        c += radiance(sigma_a, m.x, m.y, m.z, m.w, a_f, a_b, big_a_b, t, v, to_light / d, e, float(byte - 1u) / 254.0, b, x, lq);
         for (int j = 0; j < 4; j++) {
             q[j] += lq[j];
         }
@@ -223,6 +266,9 @@ void main() {
     float alpha = sigma_alpha[i].a;
     shaded[i] = vec4(c, alpha);
     for (int j = 0; j < 4; j++) {
-        bins[4u * i + uint(j)] = vec4(q[j], alpha);
+        vec3 ratio = mix(vec3(1.0), q[j] / max(c, vec3(1e-30)), greaterThan(c, vec3(1e-30)));
+        for (int ch = 0; ch < 3; ch++) {
+            quarters[12u * i + uint(3 * j + ch)] = ratio[ch];
+        }
     }
 }

@@ -125,18 +125,17 @@ layout(std430, binding = 0) readonly buffer Points { float pos[]; };
 layout(std430, binding = 1) readonly buffer Colours { vec4 col[]; };
 layout(std430, binding = 2) readonly buffer Radii { float rad[]; };
 layout(std430, binding = 3) readonly buffer Order { uint seg[]; };
-layout(std430, binding = 9) readonly buffer Bins { vec4 bins[]; };
+layout(std430, binding = 9) readonly buffer Quarters { float quarters[]; };
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
 uniform float pixels_per_unit;
 uniform float opaque;
 uniform vec3 eye;
-// Whether `bins` holds the GPU-shaded colour of each quarter of each fibre's width.
-uniform int use_bins;
 out vec4 v_colour;
-out vec3 v_colour1;
-out vec3 v_colour2;
-out vec3 v_colour3;
+flat out vec3 v_q0;
+flat out vec3 v_q1;
+flat out vec3 v_q2;
+flat out vec3 v_q3;
 noperspective out float v_across;
 noperspective out float v_half;
 flat out float v_hsign;
@@ -155,15 +154,19 @@ void main() {
     vec4 b = clip_from_world * vec4(P(i0 + 1u), 1.0);
     vec4 me = end == 1u ? b : a;
     v_colour = vec4(col[i].rgb, mix(col[i].a, 1.0, opaque));
-    v_colour1 = v_colour.rgb;
-    v_colour2 = v_colour.rgb;
-    v_colour3 = v_colour.rgb;
-    if (use_bins != 0) {
-        v_colour.rgb = bins[4u * i].rgb;
-        v_colour1 = bins[4u * i + 1u].rgb;
-        v_colour2 = bins[4u * i + 2u].rgb;
-        v_colour3 = bins[4u * i + 3u].rgb;
+    // The segment's first point's quarters at all six corners, so that both triangles
+    // get the same flat values.
+    vec3 q[4] = vec3[4](vec3(1.0), vec3(1.0), vec3(1.0), vec3(1.0));
+#if QUARTERS
+    for (uint k = 0u; k < 4u; k++) {
+        uint at = 12u * i0 + 3u * k;
+        q[k] = vec3(quarters[at], quarters[at + 1u], quarters[at + 2u]);
     }
+#endif
+    v_q0 = q[0];
+    v_q1 = q[1];
+    v_q2 = q[2];
+    v_q3 = q[3];
     v_across = 0.0;
     v_half = 0.0;
     v_hsign = 1.0;
@@ -192,9 +195,10 @@ void main() {
 /// what covers less than half a pixel would lose every strand thinner than that.
 const RIBBON_FS: &str = r#"#version 450 core
 in vec4 v_colour;
-in vec3 v_colour1;
-in vec3 v_colour2;
-in vec3 v_colour3;
+flat in vec3 v_q0;
+flat in vec3 v_q1;
+flat in vec3 v_q2;
+flat in vec3 v_q3;
 noperspective in float v_across;
 noperspective in float v_half;
 flat in float v_hsign;
@@ -206,7 +210,11 @@ void main() {
     if (coverage <= 0.0) {
         discard;
     }
-    vec3 rgb = seen_part(v_across, v_half, v_hsign, v_colour.rgb, v_colour1, v_colour2, v_colour3);
+#if QUARTERS
+    vec3 rgb = v_colour.rgb * seen_part(v_across, v_half, v_hsign, v_q0, v_q1, v_q2, v_q3);
+#else
+    vec3 rgb = v_colour.rgb;
+#endif
     frag = vec4(rgb, v_colour.a * coverage);
 }
 "#;
@@ -229,18 +237,22 @@ layout(location = 0) in vec3 previous;
 layout(location = 1) in vec3 position;
 layout(location = 2) in vec4 colour;
 layout(location = 3) in float radius;
-layout(location = 4) in vec4 colour1;
-layout(location = 5) in vec4 colour2;
-layout(location = 6) in vec4 colour3;
+// The GPU fibre model's colour in each quarter of the fibre's width over its averaged
+// colour (`colour`); 1 for other colours.
+layout(location = 4) in vec3 quarter0;
+layout(location = 5) in vec3 quarter1;
+layout(location = 6) in vec3 quarter2;
+layout(location = 7) in vec3 quarter3;
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
 uniform float pixels_per_unit;
 uniform float opaque;
 uniform vec3 eye;
 out vec4 v_colour;
-out vec3 v_colour1;
-out vec3 v_colour2;
-out vec3 v_colour3;
+flat out vec3 v_q0;
+flat out vec3 v_q1;
+flat out vec3 v_q2;
+flat out vec3 v_q3;
 noperspective out float v_half;
 flat out vec2 v_origin;
 flat out vec2 v_normal;
@@ -251,9 +263,10 @@ void main() {
     vec4 b = clip_from_world * vec4(position, 1.0);
     gl_Position = b;
     v_colour = vec4(colour.rgb, mix(colour.a, 1.0, opaque));
-    v_colour1 = colour1.rgb;
-    v_colour2 = colour2.rgb;
-    v_colour3 = colour3.rgb;
+    v_q0 = quarter0;
+    v_q1 = quarter1;
+    v_q2 = quarter2;
+    v_q3 = quarter3;
     float width = b.w > 1e-6 ? 2.0 * radius * pixels_per_unit / b.w : 0.0;
     v_half = 0.5 * width;
     // The previous point behind the eye: its direction from the part in front.
@@ -273,9 +286,10 @@ void main() {
 
 const AA_LINE_FS: &str = r#"#version 450 core
 in vec4 v_colour;
-in vec3 v_colour1;
-in vec3 v_colour2;
-in vec3 v_colour3;
+flat in vec3 v_q0;
+flat in vec3 v_q1;
+flat in vec3 v_q2;
+flat in vec3 v_q3;
 noperspective in float v_half;
 flat in vec2 v_origin;
 flat in vec2 v_normal;
@@ -292,7 +306,11 @@ void main() {
     if (coverage <= 0.0) {
         discard;
     }
-    vec3 rgb = seen_part(across, half_width, v_hsign, v_colour.rgb, v_colour1, v_colour2, v_colour3);
+#if QUARTERS
+    vec3 rgb = v_colour.rgb * seen_part(across, half_width, v_hsign, v_q0, v_q1, v_q2, v_q3);
+#else
+    vec3 rgb = v_colour.rgb;
+#endif
     frag = vec4(rgb, v_colour.a * coverage);
 }
 "#;
@@ -316,11 +334,12 @@ const MAX_AA_LINE_WIDTH: f32 = 8.0;
 const COVERAGE: &str = r#"float covered(float d, float half_width) {
     return clamp(min(d + half_width, 0.5) - max(d - half_width, -0.5), 0.0, 1.0);
 }
-// The colour of the part of the fibre the pixel covers: the pixel whose centre lies `d`
-// from the centre line sees the offsets h (-1 to 1 across the fibre, `sign` saying which
-// way h grows on screen) between its box's edges, and the fibre's colour is given per
-// quarter of h (`c0` at h in [-1, -1/2] ... `c3` at [1/2, 1]), each weighed by how much
-// of it the pixel sees. A pixel that sees the whole fibre gets the quarters' mean.
+// The colour of the part of the fibre the pixel covers, over the fibre's averaged colour:
+// the pixel whose centre lies `d` from the centre line sees the offsets h (-1 to 1 across
+// the fibre, `sign` saying which way h grows on screen) between its box's edges, and the
+// fibre's colour is given per quarter of h (`c0` at h in [-1, -1/2] ... `c3` at
+// [1/2, 1]), each weighed by how much of it the pixel sees. A pixel that sees the whole
+// fibre gets the quarters' mean, 1.
 vec3 seen_part(float d, float half_width, float sign, vec3 c0, vec3 c1, vec3 c2, vec3 c3) {
     float inv = 1.0 / max(half_width, 1e-6);
     float a = clamp((d - 0.5) * inv, -1.0, 1.0) * sign;
@@ -523,15 +542,19 @@ const SHADED: usize = 6;
 const INDICES: usize = 7;
 /// The points the fibre pass shades: those of the segments drawn.
 const SHADE_LIST: usize = 8;
-/// The GPU-shaded colours per quarter of each fibre's width (four vec4s a point).
+/// The GPU fibre model's colour per quarter of each fibre's width over its averaged
+/// colour (four RGB ratios a point).
 const SHADED_BINS: usize = 9;
 
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
 pub(crate) struct RibbonDrawer<'c> {
     ctx: &'c GlContext,
-    program: Program<'c>,
-    lines: Program<'c>,
+    /// The ribbons' and the wide lines' programs, each without and with the GPU fibre
+    /// model's quarters across the fibre (`QUARTERS` 0 and 1: colours from the CPU are
+    /// the same across the fibre, and their fragments skip `seen_part`).
+    program: [Program<'c>; 2],
+    lines: [Program<'c>; 2],
     fibre: Program<'c>,
     buffers: Buffers<'c>,
     /// The widest line the GL draws.
@@ -550,23 +573,19 @@ pub(crate) enum WidthDrawing {
 impl<'c> RibbonDrawer<'c> {
     pub fn new(ctx: &'c GlContext) -> Result<RibbonDrawer<'c>> {
         let mut range = [1.0f32; 2];
-        let program = Program::new(
-            ctx,
-            "hair ribbon",
-            &RIBBON_VS.replace("HSIGN", HSIGN),
-            &RIBBON_FS.replace("COVERAGE", COVERAGE),
-        )?;
+        let variant = |src: &str, quarters: bool| {
+            let define = format!("#version 450 core\n#define QUARTERS {}\n", u8::from(quarters));
+            src.replace("HSIGN", HSIGN).replace("COVERAGE", COVERAGE).replacen("#version 450 core\n", &define, 1)
+        };
+        let ribbons = |q| Program::new(ctx, "hair ribbon", &variant(RIBBON_VS, q), &variant(RIBBON_FS, q));
+        let lines = |q| Program::new(ctx, "hair wide line", &variant(AA_LINE_VS, q), &variant(AA_LINE_FS, q));
+        let program = [ribbons(false)?, ribbons(true)?];
         // SAFETY: the context is current (Program::new made it so); two floats are written.
         unsafe { gl::GetFloatv(gl::ALIASED_LINE_WIDTH_RANGE, range.as_mut_ptr()) };
         Ok(RibbonDrawer {
             ctx,
             program,
-            lines: Program::new(
-                ctx,
-                "hair wide line",
-                &AA_LINE_VS.replace("HSIGN", HSIGN),
-                &AA_LINE_FS.replace("COVERAGE", COVERAGE),
-            )?,
+            lines: [lines(false)?, lines(true)?],
             fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
             buffers: Buffers::new(ctx, 10)?,
             max_line_width: range[1],
@@ -709,7 +728,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED as u32, self.buffers.buffers[SHADED]);
             gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED_BINS]);
-            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (64 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
+            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (48 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED_BINS as u32, self.buffers.buffers[SHADED_BINS]);
             gl::UseProgram(p.id);
             gl::Uniform1ui(p.uniform("point_count"), list.len() as u32);
@@ -742,10 +761,10 @@ impl<'c> RibbonDrawer<'c> {
         shaded: bool,
     ) -> Result<()> {
         self.ctx.make_current()?;
-        let p = &self.lines;
+        let p = &self.lines[usize::from(shaded)];
         let (w, h) = projection.size();
         let b = &self.buffers.buffers;
-        let colours = if shaded { b[SHADED_BINS] } else { b[COLOURS] };
+        let colours = if shaded { b[SHADED] } else { b[COLOURS] };
         // SAFETY: the context is current; the attributes read the uploaded buffers (the
         // points with their one-point prefix, so `previous` at vertex i is point i - 1 and
         // `position` point i), and the index buffer holds `2 * segments` indices of points.
@@ -765,18 +784,25 @@ impl<'c> RibbonDrawer<'c> {
             gl::BindBuffer(gl::ARRAY_BUFFER, b[POINTS]);
             gl::VertexAttribPointer(0, 3, gl::FLOAT, gl::FALSE, 12, std::ptr::null());
             gl::VertexAttribPointer(1, 3, gl::FLOAT, gl::FALSE, 12, 12 as *const _);
-            // Shaded colours come a quarter of the fibre's width each (four vec4s a
-            // point); other colours are one per point, the same across the fibre.
             gl::BindBuffer(gl::ARRAY_BUFFER, colours);
-            let stride = if shaded { 64 } else { 16 };
-            for (a, quarter) in [(2u32, 0usize), (4, 1), (5, 2), (6, 3)] {
-                let offset = if shaded { 16 * quarter } else { 0 };
-                gl::VertexAttribPointer(a, 4, gl::FLOAT, gl::FALSE, stride, offset as *const _);
-            }
+            gl::VertexAttribPointer(2, 4, gl::FLOAT, gl::FALSE, 16, std::ptr::null());
             gl::BindBuffer(gl::ARRAY_BUFFER, b[RADII]);
             gl::VertexAttribPointer(3, 1, gl::FLOAT, gl::FALSE, 4, std::ptr::null());
+            // Shaded colours vary across the fibre by four ratios a point; other colours
+            // are the same across it (the attributes' constant 1).
+            if shaded {
+                gl::BindBuffer(gl::ARRAY_BUFFER, b[SHADED_BINS]);
+                for k in 0..4u32 {
+                    gl::VertexAttribPointer(4 + k, 3, gl::FLOAT, gl::FALSE, 48, (12 * k as usize) as *const _);
+                }
+            } else {
+                for k in 0..4u32 {
+                    gl::VertexAttrib3f(4 + k, 1.0, 1.0, 1.0);
+                }
+            }
             gl::BindBuffer(gl::ARRAY_BUFFER, 0);
-            for a in 0..7 {
+            let attributes = if shaded { 8 } else { 4 };
+            for a in 0..attributes {
                 gl::EnableVertexAttribArray(a);
             }
             gl::BindBuffer(gl::ELEMENT_ARRAY_BUFFER, b[INDICES]);
@@ -792,7 +818,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::LineWidth(width);
             gl::DrawElements(gl::LINES, (2 * segments) as i32, gl::UNSIGNED_INT, std::ptr::null());
             gl::LineWidth(1.0);
-            for a in 0..7 {
+            for a in 0..attributes {
                 gl::DisableVertexAttribArray(a);
             }
             gl::BindVertexArray(0);
@@ -806,7 +832,7 @@ impl<'c> RibbonDrawer<'c> {
     /// Draws `segments` sorted segments as ribbons.
     pub fn draw(&self, projection: &Projection, blend: Blend, segments: usize, shaded: bool) -> Result<()> {
         self.ctx.make_current()?;
-        let p = &self.program;
+        let p = &self.program[usize::from(shaded)];
         let (w, h) = projection.size();
         // SAFETY: the context is current; the storage buffers hold what the program reads
         // (`segments` entries in the order buffer, each naming a point followed by another).
@@ -831,7 +857,6 @@ impl<'c> RibbonDrawer<'c> {
             gl::BlendFunc(gl::SRC_ALPHA, gl::ONE_MINUS_SRC_ALPHA);
             let opaque = blend == Blend::Opaque;
             gl::Uniform1f(p.uniform("opaque"), if opaque { 1.0 } else { 0.0 });
-            gl::Uniform1i(p.uniform("use_bins"), i32::from(shaded));
             gl::DepthMask(if opaque { gl::TRUE } else { gl::FALSE });
             gl::BindVertexArray(self.buffers.vao);
             gl::DrawArrays(gl::TRIANGLES, 0, (segments * 6) as i32);

@@ -165,39 +165,46 @@ fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
             transmittance: vec![tb; 3],
         });
         let out = render(&ctx, &s);
-        // The fibre's colour averaged across its width: the middle column's pixels over
-        // the strand's coverage of the column (its width over the cosine of its tilt), as
-        // each pixel shows only the part of the fibre it covers.
+        // The fibre's colour averaged across its width: a column's pixels over the
+        // strand's coverage of the column (its width over the cosine of its tilt), as each
+        // pixel shows only the part of the fibre it covers. The column is 3 pixels past
+        // the middle joint, so that all of it lies on the second segment, whose quarters
+        // across the fibre are its first point's (a column through the joint would see
+        // half of the width on each segment).
         let covered = 12.0 * (30.0f32.powi(2) + 4.0f32.powi(2)).sqrt() / 30.0;
-        let got = (0..H).map(|y| out.image.pixel(W / 2, y)).sum::<Vec3>() / covered;
-        // The CPU half, as the ray tracer's curve hits call it.
-        let p = pts[1];
-        let samples: Vec<LightSample> = [light, back]
-            .iter()
-            .zip(transmittance)
-            .zip(tb)
-            .filter(|(_, b)| *b != 0)
-            .map(|((l, _), b)| {
-                let t = (b - 1) as f32 / 254.0;
-                let d = l.position.as_vec3() - p;
-                LightSample {
-                    direction: d.normalize(),
-                    colour: l.colour * l.attenuation(d.length()) * t,
-                    transmittance: t,
-                }
-            })
-            .collect();
-        let point = StrandPoint {
-            position: p,
-            tangent: (pts[2] - pts[1]).normalize(),
-            to_eye: (-p).normalize(),
-            colour: Vec3::ONE,
-            material: Some(grsh_engine::Material {
-                hair: Some(material),
-                ..grsh_engine::Material::phong(Vec3::ONE, Vec3::ZERO, 0.0)
-            }),
+        let got = (0..H).map(|y| out.image.pixel(W / 2 + 3, y)).sum::<Vec3>() / covered;
+        // The CPU half, as the ray tracer's curve hits call it, at a point.
+        let cpu = |p: Vec3| {
+            let samples: Vec<LightSample> = [light, back]
+                .iter()
+                .zip(transmittance)
+                .zip(tb)
+                .filter(|(_, b)| *b != 0)
+                .map(|((l, _), b)| {
+                    let t = (b - 1) as f32 / 254.0;
+                    let d = l.position.as_vec3() - p;
+                    LightSample {
+                        direction: d.normalize(),
+                        colour: l.colour * l.attenuation(d.length()) * t,
+                        transmittance: t,
+                    }
+                })
+                .collect();
+            let point = StrandPoint {
+                position: p,
+                tangent: (pts[2] - pts[1]).normalize(),
+                to_eye: (-p).normalize(),
+                colour: Vec3::ONE,
+                material: Some(grsh_engine::Material {
+                    hair: Some(material),
+                    ..grsh_engine::Material::phong(Vec3::ONE, Vec3::ZERO, 0.0)
+                }),
+            };
+            FibreShader.shade(&point, ambient, &mut samples.into_iter())
         };
-        let want = FibreShader.shade(&point, ambient, &mut samples.into_iter());
+        // The column's pixel centre lies 3 of the segment's 30 pixels along it.
+        let f = 3.0 / 30.0;
+        let want = cpu(pts[1]) * (1.0 - f) + cpu(pts[2]) * f;
         // The hair framebuffer is sRGB-encoded, so 8 bits resolve these to about 1 %.
         assert!(
             want.max_element() < 1.0 && want.min_element() > 0.005,
@@ -208,4 +215,39 @@ fn the_fibre_model_on_the_gpu_gives_the_cpu_colours() {
             "{material:?} T {transmittance:?}: GPU {got} vs CPU {want}"
         );
     }
+}
+
+/// A wide fibre lit from above the eye: the light reflected off the cuticle (R) leaves
+/// from the upper part of the fibre, where its surface faces half way between the eye
+/// and the light, so each pixel shows the part of the width it covers and the upper half
+/// is the brighter; the halves still average to the fibre's colour (the test above).
+#[test]
+fn a_fibre_lit_from_above_is_brighter_on_its_upper_half() {
+    let ctx = common::context();
+    let u = unit_per_pixel();
+    let pts = [Vec3::new(-30.0 * u, 0.0, -DEPTH), Vec3::new(0.0, 0.0, -DEPTH), Vec3::new(30.0 * u, 0.0, -DEPTH)];
+    let material = HairMaterial::default();
+    let params = FibreParams::new(Some(&material), Vec3::ONE);
+    let sigma = params.sigma_a;
+    let mut s = HairStrands::new();
+    s.push_strand_uniform(&pts, [sigma.x, sigma.y, sigma.z, 1.0]);
+    s.radii = vec![6.0 * u; 3];
+    let light =
+        PointLight { position: DVec3::new(0.0, 10.0, 0.0), colour: Vec3::splat(400.0), falloff: [0.0, 0.0, 1.0] };
+    s.gpu = Some(GpuStrandShading {
+        model: "fibre".into(),
+        eye: Vec3::ZERO,
+        ambient: Vec3::ZERO,
+        lights: vec![light],
+        materials: vec![params],
+        point_material: vec![0, 0, 1 << 31],
+        transmittance: vec![[transmittance_byte(1.0), 0, 0, 0]; 3],
+    });
+    let out = render(&ctx, &s);
+    // Rows from the top; the strand's centre line is the middle row's centre.
+    let x = W / 2 + 3;
+    let upper: f32 = (H / 2 - 5..H / 2).map(|y| out.image.pixel(x, y).element_sum()).sum();
+    let lower: f32 = (H / 2 + 1..H / 2 + 6).map(|y| out.image.pixel(x, y).element_sum()).sum();
+    assert!(lower > 0.0, "the lower half is lit too (TT, TRT): {lower}");
+    assert!(upper > 1.3 * lower, "upper half {upper}, lower half {lower}");
 }
