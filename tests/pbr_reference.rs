@@ -238,7 +238,7 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// Measured 0.315 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
+/// Measured 0.314 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
 /// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB, and
 /// 0.379 before each pixel saw its own part of a fibre's width, `seen_part` in gl-hair):
 /// the lock is still darker than Mitsuba's towards the tips and greyer (too little
@@ -254,7 +254,7 @@ fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
 }
 
 #[test]
-#[ignore = "open: the fibre model's swatch is 0.315 from Mitsuba, not under 0.25 (darker towards the tips, greyer: too little multiple scattering)"]
+#[ignore = "open: the fibre model's swatch is 0.314 from Mitsuba, not under 0.25 (darker towards the tips, greyer: too little multiple scattering)"]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
     fibre_is_closer_than_seed("swatch", 0.25);
 }

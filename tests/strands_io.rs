@@ -224,6 +224,54 @@ fn cyhair_bytes() -> Vec<u8> {
     b
 }
 
+/// A cyHair file whose second strand is a single point (zero segments, which cyHair
+/// allows and the reader keeps).
+fn cyhair_with_a_one_point_strand() -> Vec<u8> {
+    let mut b = Vec::new();
+    b.extend_from_slice(b"HAIR");
+    // Two strands, four points, segments and points arrays, no defaults used.
+    for v in [2u32, 4, 0b00011, 0] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    for v in [0.05f32, 0.0, 1.0, 0.6, 0.4] {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    b.resize(128, 0);
+    for s in [2u16, 0] {
+        b.extend_from_slice(&s.to_le_bytes());
+    }
+    for p in [[0.0f32, -0.5, 0.0], [0.0, 0.0, 0.1], [0.1, 0.5, 0.0], [0.3, 0.0, 0.0]] {
+        for v in p {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    b
+}
+
+/// Every way hair is lit and drawn takes a strand of one point: the CPU-lit seed model
+/// (which once took its tangent from the point before it, out of bounds), the GPU fibre
+/// model, and the path tracer.
+#[test]
+fn a_strand_of_one_point_renders_with_every_strand_shader() {
+    let s = Scratch::new("strands-one-point");
+    std::fs::write(s.path().join("one.hair"), cyhair_with_a_one_point_strand()).unwrap();
+    s.write(
+        "one.lua",
+        "local c = gr.curves('c', 'one.hair')
+assert(c:stats().strands == 2 and c:stats().points == 4, 'both strands kept')
+for name, o in pairs({['seed.png'] = {strand_shader = 'seed'}, ['fibre.png'] = {},
+                      ['path.png'] = {renderer = 'path', samples = 4}}) do
+  gr.render(c, name, 32, 32, {0, 0, 3}, {0, 0, -1}, {0, 1, 0}, 40, {0.2, 0.2, 0.2},
+            {gr.light({1, 2, 3}, {1, 1, 1}, {1, 0, 0})}, o)
+end
+",
+    );
+    run_ok(s.path(), &["--quiet", "one.lua"]);
+    for name in ["seed.png", "fibre.png", "path.png"] {
+        assert!(s.path().join(name).is_file(), "{name} was not written");
+    }
+}
+
 #[test]
 fn a_foreign_cyhair_file_is_read_and_recolouring_replaces_its_point_colours() {
     let s = Scratch::new("strands-cy");

@@ -66,7 +66,7 @@
 //!   and divided by its mean over the width, so that the quarters average to this file's
 //!   colour; the draw gives each pixel the quarters its box covers. This function is the
 //!   width's average, what the CPU's curve hits and `plugins/gl/tests/ribbons.rs` use.
-//!   Measured on the swatch reference (`tests/pbr_reference.rs`): rel_mae 0.370 → 0.315;
+//!   Measured on the swatch reference (`tests/pbr_reference.rs`): rel_mae 0.370 → 0.314;
 //!   Mitsuba with `h` drawn at random instead of from the hit goes from 0.234 to 0.360.
 //!
 //! The azimuthal roughness widens only TRT here (R's width in φ is the cylinder's own,

@@ -673,7 +673,12 @@ fn light_joints(plan: &FramePlan, job: &RenderJob<'_>, parts: &HairParts, lighti
                                 return [c.x, c.y, c.z, rgba[3]];
                             }
                             let p = pts[j];
-                            let tangent = if j + 1 < pts.len() { pts[j + 1] - pts[j] } else { pts[j] - pts[j - 1] };
+                            // A strand of one point (cyHair allows them) has no direction.
+                            let tangent = match (j.checked_sub(1), pts.get(j + 1)) {
+                                (_, Some(&next)) => next - pts[j],
+                                (Some(before), None) => pts[j] - pts[before],
+                                (None, None) => Vec3::ZERO,
+                            };
                             let point = StrandPoint {
                                 position: p,
                                 tangent: tangent.normalize_or_zero(),
