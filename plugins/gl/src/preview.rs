@@ -266,30 +266,73 @@ fn upload_curves(ctx: &'static GlContext, curves: &CurveSet) -> Result<GpuProtot
 }
 
 /// Segment index pairs (for `GL_LINES`) of every `stride`-th strand. Below full density
-/// (interaction frames) a strand also skips every other joint: on llvmpipe a frame's cost
-/// is mostly per segment, and a turning head needs the shape of the hair, not its detail.
+/// (interaction frames) a strand is also drawn with fewer joints: on llvmpipe a frame's
+/// cost is mostly per line (set-up and the partly covered 4 × 4 blocks of a one-pixel
+/// line, not its pixels: at the face demo's interaction density, 16 lines a strand took
+/// 36 ms, 8 took 26 ms, 4 took 16 ms, on 2 cores), and a turning head needs the shape of the hair,
+/// not its detail. Joints are left out where the strand is straight, not every other one
+/// (see [`PREVIEW_SAGITTA`]), so straight runs become one line and curls keep theirs.
 /// Opaque lines need no order. Pairs rather than line strips ended by a restart index:
 /// Mesa's draw module (llvmpipe) splits a restarted draw into one small draw per strip,
 /// and at thousands of strands those draws cost more than the lines themselves; the
 /// pixels are the same, since a strip's segments are rasterised as separate lines.
 fn strand_segments(curves: &CurveSet, stride: usize) -> Vec<u32> {
-    let joint_step = if stride > 1 { 2 } else { 1 };
     let mut out = Vec::new();
-    let mut joints = Vec::new();
     for s in (0..curves.strand_count()).step_by(stride.max(1)) {
         let start = curves.strand_starts[s] as usize;
-        let n = curves.strand(s).len();
-        if n < 2 {
+        let points = curves.strand(s);
+        if points.len() < 2 {
             continue;
         }
-        joints.clear();
-        joints.extend((start..start + n).step_by(joint_step).map(|k| k as u32));
-        if (n - 1) % joint_step != 0 {
-            joints.push((start + n - 1) as u32);
+        if stride == 1 {
+            out.extend((start..start + points.len() - 1).flat_map(|k| [k as u32, k as u32 + 1]));
+            continue;
         }
-        out.extend(joints.windows(2).flatten());
+        let mut a = 0;
+        while a + 1 < points.len() {
+            let b = straight_run(points, a);
+            out.extend([(start + a) as u32, (start + b) as u32]);
+            a = b;
+        }
     }
     out
+}
+
+/// How far a left-out joint may lie from the line drawn in its place in an interaction
+/// frame, over that line's length: 3 % is a sagitta of a pixel on a 33-pixel line, and a
+/// circular arc keeps a line per 14 degrees of turn or so. On the face demo's long hair
+/// this draws 30,400 lines where every other joint drew 49,500 (all 16 joints: 99,000),
+/// and the crown looks as it does with every joint; drawing every run of four as one
+/// line bares the scalp where the strands bend at the roots.
+const PREVIEW_SAGITTA: f32 = 0.03;
+
+/// The most joints one interaction-frame line stands for (its length limits how far a
+/// slightly bent run drifts from the strand when the hair is seen up close).
+const PREVIEW_MAX_RUN: usize = 4;
+
+/// The last joint after `a` that a straight line from `a` may reach, leaving out the
+/// joints between: at most [`PREVIEW_MAX_RUN`] on, with every joint left out within
+/// [`PREVIEW_SAGITTA`] of the line's length of it. At least `a + 1`.
+fn straight_run(points: &[(Vec3, f32)], a: usize) -> usize {
+    let mut best = a + 1;
+    for b in a + 2..points.len().min(a + PREVIEW_MAX_RUN + 1) {
+        let (pa, pb) = (points[a].0, points[b].0);
+        let chord = pb - pa;
+        let len = chord.length();
+        if !(len > 0.0 && len.is_finite()) {
+            break;
+        }
+        let dir = chord / len;
+        let straight = points[a + 1..b].iter().all(|&(p, _)| {
+            let v = p - pa;
+            (v - dir * v.dot(dir)).length() <= PREVIEW_SAGITTA * len
+        });
+        if !straight {
+            break;
+        }
+        best = b;
+    }
+    best
 }
 
 /// The geometry's address: the key of its cached upload.
@@ -322,7 +365,7 @@ fn describe(geometry: &Geometry) -> Option<MeshData> {
 /// rasterised with its world matrix (triangles as given, spheres as 32 × 16 UV spheres,
 /// custom geometry through `tessellate()` and skipped without one, curves as opaque
 /// one-pixel lines in their strand colours — every ⌈1/`hair_density`⌉-th strand, and below
-/// full density every other joint of it, see
+/// full density with its straight runs of up to four segments drawn as one line, see
 /// [`RenderOptions::hair_density`](grsh_engine::RenderOptions::hair_density)), no
 /// back-face culling (negative scales flip winding, as the seed noted), lit by
 /// `ambient·kd + Σ lights colour·att(d)·kd·|N·L|` (two-sided, no specular, no shadows)
@@ -480,25 +523,11 @@ impl PreviewState {
         rctx.progress.start("rasterising", scene.instances.len() as u64);
         fb.clear([0.0, 0.0, 0.0, 1.0])?;
         let mesh = &self.mesh;
-        // Sky: every pixel, no depth.
+        // Meshes.
         // SAFETY: the context is current; programs and VAOs are alive.
         unsafe {
             common_state();
-            gl::Disable(gl::DEPTH_TEST);
-            gl::DepthMask(gl::FALSE);
             gl::Disable(gl::BLEND);
-            gl::UseProgram(self.sky.id);
-            gl::UniformMatrix4fv(
-                self.sky.uniform("direction_from_clip"),
-                1,
-                gl::FALSE,
-                projection.world_direction_from_clip().to_cols_array().as_ptr(),
-            );
-            gl::BindVertexArray(self.sky_vao.vao);
-            gl::DrawArrays(gl::TRIANGLES, 0, 3);
-            gl::BindVertexArray(0);
-
-            // Meshes.
             gl::Enable(gl::DEPTH_TEST);
             gl::DepthFunc(gl::GREATER);
             gl::DepthMask(gl::TRUE);
@@ -507,7 +536,7 @@ impl PreviewState {
             gl::Uniform1i(mesh.light_count, job.lights.len() as i32);
             gl::Uniform3f(mesh.ambient, job.ambient.x, job.ambient.y, job.ambient.z);
         }
-        ctx.check_error("drawing the sky")?;
+        ctx.check_error("setting up the preview meshes")?;
         for inst in &scene.instances {
             if rctx.progress.cancelled() {
                 return Err(EngineError::Cancelled);
@@ -548,6 +577,33 @@ impl PreviewState {
                 rctx.progress.advance(1);
             }
         }
+        // The sky last, where nothing was drawn: the pixels still at the cleared depth (0,
+        // the far end of the reversed depth; the full-screen triangle lies at 0 too), so
+        // its per-pixel formula runs only where it shows. Everything above is opaque, so
+        // the order changes no pixel.
+        fb.bind()?;
+        // SAFETY: the context is current; the program and its VAO are alive.
+        unsafe {
+            common_state();
+            gl::Enable(gl::DEPTH_TEST);
+            gl::DepthFunc(gl::EQUAL);
+            gl::DepthMask(gl::FALSE);
+            gl::Disable(gl::BLEND);
+            gl::UseProgram(self.sky.id);
+            gl::UniformMatrix4fv(
+                self.sky.uniform("direction_from_clip"),
+                1,
+                gl::FALSE,
+                projection.world_direction_from_clip().to_cols_array().as_ptr(),
+            );
+            gl::BindVertexArray(self.sky_vao.vao);
+            gl::DrawArrays(gl::TRIANGLES, 0, 3);
+            gl::BindVertexArray(0);
+            gl::UseProgram(0);
+            gl::DepthMask(gl::TRUE);
+            gl::DepthFunc(gl::GREATER);
+        }
+        ctx.check_error("drawing the sky")?;
         rctx.progress.finish();
         let image = fb.read_image(&job.camera, DEFAULT_NEAR)?;
         let stats = RenderStats {
@@ -581,6 +637,69 @@ mod tests {
             let [a, b, c] = [t[0], t[1], t[2]].map(|i| Vec3::from_array(d.vertices[i as usize].position));
             assert!((b - a).cross(c - a).length() > 1e-6, "degenerate triangle {t:?}");
         }
+    }
+
+    fn strand(points: &[Vec3]) -> Vec<(Vec3, f32)> {
+        points.iter().map(|&p| (p, 0.01)).collect()
+    }
+
+    /// The lines `strand_segments` draws a strand with below full density, as joint runs.
+    fn runs(points: &[(Vec3, f32)]) -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        let mut a = 0;
+        while a + 1 < points.len() {
+            let b = straight_run(points, a);
+            out.push((a, b));
+            a = b;
+        }
+        out
+    }
+
+    #[test]
+    fn interaction_lines_merge_a_straight_strand_four_joints_at_a_time() {
+        let points = strand(&(0..17).map(|k| Vec3::new(0.0, -0.1 * k as f32, 0.0)).collect::<Vec<_>>());
+        assert_eq!(runs(&points), [(0, 4), (4, 8), (8, 12), (12, 16)]);
+    }
+
+    #[test]
+    fn interaction_lines_keep_every_joint_of_a_tight_curl() {
+        // A circle in 16 segments turns 22.5 degrees a joint: far beyond the sagitta.
+        let points: Vec<Vec3> = (0..17)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 16.0;
+                Vec3::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        let points = strand(&points);
+        assert_eq!(runs(&points), (0..16).map(|k| (k, k + 1)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn interaction_lines_stay_within_the_sagitta_of_every_joint_they_leave_out() {
+        // A gentle bend, a right-angled kink at joint 11 and a repeated point after it:
+        // each line reaches as far as it may, and never past a joint that lies off it.
+        let mut points: Vec<Vec3> = (0..12).map(|k| Vec3::new(0.002 * (k * k) as f32, -0.1 * k as f32, 0.0)).collect();
+        points.push(points[11] + Vec3::new(0.3, 0.0, 0.0));
+        points.push(points[12]);
+        points.push(points[12] + Vec3::new(0.3, 0.0, 0.0));
+        let points = strand(&points);
+        let runs = runs(&points);
+        assert_eq!(runs.first().map(|r| r.0), Some(0));
+        assert_eq!(runs.last().map(|r| r.1), Some(points.len() - 1));
+        for w in runs.windows(2) {
+            assert_eq!(w[0].1, w[1].0, "the lines join up");
+        }
+        for &(a, b) in &runs {
+            assert!(b > a && b - a <= PREVIEW_MAX_RUN);
+            let (pa, pb) = (points[a].0, points[b].0);
+            let dir = (pb - pa).normalize();
+            for &(p, _) in &points[a + 1..b] {
+                let v = p - pa;
+                assert!((v - dir * v.dot(dir)).length() <= PREVIEW_SAGITTA * (pb - pa).length() + 1e-6);
+            }
+        }
+        assert!(runs.len() < points.len() - 1, "the straight part is merged: {runs:?}");
+        assert!(runs.iter().any(|&(_, b)| b == 11), "the kink at joint 11 is kept: {runs:?}");
     }
 
     #[test]
