@@ -238,23 +238,26 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// Measured 0.314 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
-/// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB, and
-/// 0.379 before each pixel saw its own part of a fibre's width, `seen_part` in gl-hair):
-/// the lock is still darker than Mitsuba's towards the tips and greyer (too little
-/// multiple scattering). This pins what is reached, so that it does not slip back; the
-/// issue's 0.25 is the ignored test below.
+/// Measured 0.297 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
+/// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB,
+/// 0.379 before each pixel saw its own part of a fibre's width, `seen_part` in gl-hair,
+/// and 0.314 before d'Eon's lobes replaced the Gaussians, which were 40 % too dark at the
+/// tips' oblique light, `plugins/path/tests/fibre_fit.rs`): the lock is still less red
+/// than Mitsuba's (rel_bias red 0.15, green 0.02), whose multiple scattering is a quarter
+/// to a half of its red, where the fibre model's dual scattering adds a few percent. This
+/// pins what is reached, so that it does not slip back; the 0.25 is the ignored
+/// test below.
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
 fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
-    fibre_is_closer_than_seed("swatch", 0.33);
+    fibre_is_closer_than_seed("swatch", 0.31);
 }
 
 #[test]
-#[ignore = "open: the fibre model's swatch is 0.314 from Mitsuba, not under 0.25 (darker towards the tips, greyer: too little multiple scattering)"]
+#[ignore = "open: the fibre model's swatch is 0.297 from Mitsuba, not under 0.25: less red (too little multiple scattering), while its single scattering is within 3 % of Chiang's BSDF (plugins/path/tests/fibre_fit.rs)"]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
     fibre_is_closer_than_seed("swatch", 0.25);
 }

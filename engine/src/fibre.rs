@@ -14,15 +14,17 @@
 //!
 //! - [F1] `θ_i = asin(t·l)`, `θ_o = asin(t·v)`, `θ_h = (θ_i + θ_o)/2`,
 //!   `θ_d = (θ_o − θ_i)/2`; `cos φ` between `l` and `v` projected on the normal plane.
-//! - [F2] Longitudinal widths from `β_m` as pbrt-v4 maps roughness to variance:
-//!   `s = 0.726 β_m + 0.812 β_m² + 3.7 β_m²⁰` (a standard deviation in radians), `s_R = s`,
-//!   `s_TT = s/2`, `s_TRT = 2s`; lobes are Gaussians in `θ_i + θ_o = 2θ_h`,
-//!   `M_p = g(s_p, 2θ_h − α_p)`, as pbrt's `M_p` is for small variance (it peaks on the
-//!   specular cone `θ_o = −θ_i` and falls off with `cos(θ_i + θ_o)/v`), with `α_R = −2α`
-//!   (the primary highlight towards the root), `α_TT = α`, `α_TRT = 4α` (the coloured
-//!   secondary towards the tip). A Gaussian in `θ_h` itself (as this model first had it)
-//!   is twice as wide: on Mitsuba's swatch the highlight then failed to fall off down the
-//!   lock and it came out 1.5 times too bright.
+//! - [F2] Longitudinal lobes are d'Eon et al.'s (2011)
+//!   `M_p = e^{−sin θ_i sin θ'_o / v_p} I₀(cos θ_i cos θ'_o / v_p) / (2 v_p sinh(1/v_p))`
+//!   ([`longitudinal`], the path tracer's and pbrt-v4's `M_p`), with variances from `β_m`
+//!   as pbrt-v4 maps roughness: `s = 0.726 β_m + 0.812 β_m² + 3.7 β_m²⁰`, `v_R = s²`,
+//!   `v_TT = v_R/4`, `v_TRT = 4 v_R`, and `θ'_o` the eye's angle turned along the fibre by
+//!   `2α` for R (the primary highlight towards the root), `−α` for TT and `−4α` for TRT
+//!   (the coloured secondary towards the tip). Gaussians in `θ_i + θ_o` (this model's
+//!   first fit, with Marschner's `1/cos² θ_d` and `cos θ_i`) were right where the light
+//!   meets the fibre near its normal and 40 % too dark at 40°: averaged over the fibre's
+//!   width against the exact BSDF at the swatch reference's angles
+//!   (`plugins/path/tests/fibre_fit.rs`) they gave 0.60–0.99 of it, these lobes 0.99–1.03.
 //! - [F3] Fresnel is Schlick's, `F(x) = f0 + (1 − f0)(1 − x)⁵`, `f0 = ((η − 1)/(η + 1))²`.
 //! - [F4] Azimuthal terms as Karis (2016) fits them: `N_R = ¼ cos(φ/2) F(√(½(1 + l·v)))`;
 //!   `η' = 1.19/cos θ_d + 0.36 cos θ_d`, `a = 1/η'`,
@@ -37,9 +39,11 @@
 //!   seventh of its weight, and the lit swatch came out grey where Mitsuba's is brown. With
 //!   `cos θ_t = √(1 − (sin θ_d/η)²)`. The absorption path is per unit radius, like the
 //!   path tracer's `σa`.
-//! - [F5] Single scattering `f_s = (M_R N_R + M_TT N_TT + M_TRT N_TRT) / max(cos² θ_d, 0.2)`,
-//!   radiance `E · T · f_s · cos θ_i` with `E` the light after falloff and surface shadows
-//!   and `T` the hair transmittance towards the light (the shadow providers').
+//! - [F5] Single scattering `f_s = M_R N_R + M_TT N_TT + M_TRT N_TRT`, radiance
+//!   `E · T · f_s` with `E` the light after falloff and surface shadows and `T` the hair
+//!   transmittance towards the light (the shadow providers'). d'Eon's lobes are
+//!   normalised with the projected solid angle, so no `cos θ_i` and no `1/cos² θ_d`
+//!   appear (the multiple scattering below keeps its `cos θ_i`).
 //! - [F6] Average attenuations of one fibre: forward `a_f = (1 − f0)² exp(−σa · 2√(1 − a₀²/4))`,
 //!   backward `a_b = f0 + (1 − f0)² f0 exp(−σa · 4√(1 − ¾a₀²))` (R and TRT), `a₀ = 1/η`.
 //!   Multiple backscattering (Zinke's series, first two terms):
@@ -197,9 +201,11 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
     let cos_half_phi = (0.5 + 0.5 * cos_phi).max(0.0).sqrt();
     // [F2]
     let s = longitudinal_width(p.roughness);
-    let m_r = gaussian(s, 2.0 * theta_h + 2.0 * p.tilt);
-    let m_tt = gaussian(0.5 * s, 2.0 * theta_h - p.tilt);
-    let m_trt = gaussian(2.0 * s, 2.0 * theta_h - 4.0 * p.tilt);
+    let v0 = s * s;
+    let cos_o = (1.0 - sin_o * sin_o).max(0.0).sqrt();
+    let m_r = tilted_lobe(cos_i, sin_i, cos_o, sin_o, 2.0 * p.tilt, v0);
+    let m_tt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -p.tilt, 0.25 * v0);
+    let m_trt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -4.0 * p.tilt, 4.0 * v0);
     // [F3], [F4]
     let f0 = ((p.ior - 1.0) / (p.ior + 1.0)).powi(2);
     let n_r = 0.25 * cos_half_phi * schlick(f0, (0.5 + 0.5 * l.dot(v)).max(0.0).sqrt());
@@ -218,7 +224,7 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
         * vexp(-p.sigma_a * (4.0 * (1.0 - 0.75 * a * a).max(0.0).sqrt() / cos_t))
         * trt_azimuth(cos_phi.acos(), p.azimuthal_roughness);
     // [F5]
-    let f_s = (Vec3::splat(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) / (cos_d * cos_d).max(0.2);
+    let f_s = Vec3::splat(m_r * n_r) + m_tt * n_tt + m_trt * n_trt;
     let tr = transmittance.clamp(MIN_TRANSMITTANCE, 1.0);
     let single = f_s * tr;
     // [F6], [F7]
@@ -229,7 +235,55 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
     // [F8]
     let multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * cos_d.max(0.2)))
         + (t_f - Vec3::splat(tr)).max(Vec3::ZERO) * (a_f + a_b) / (PI * PI);
-    e * cos_i * (single + multiple)
+    e * (single + cos_i * multiple)
+}
+
+/// [F2] d'Eon et al.'s longitudinal lobe of variance `v` with the eye's direction turned by
+/// `shift` radians along the fibre (pbrt-v4's and Mitsuba's `M_p` with their tilt).
+#[inline]
+fn tilted_lobe(cos_i: f32, sin_i: f32, cos_o: f32, sin_o: f32, shift: f32, v: f32) -> f32 {
+    let (sin_s, cos_s) = shift.sin_cos();
+    let sin_op = sin_o * cos_s + cos_o * sin_s;
+    // |cos|, as Mitsuba keeps a shift past the pole a valid direction.
+    let cos_op = (cos_o * cos_s - sin_o * sin_s).abs();
+    longitudinal(cos_i, sin_i, cos_op, sin_op, v)
+}
+
+/// [F2] d'Eon et al.'s `M_p(θ_i, θ_o) = e^{−sin θ_i sin θ_o / v} I₀(cos θ_i cos θ_o / v) /
+/// (2 v sinh(1/v))`, in log space for narrow lobes (`v ≤ 0.1`, where `sinh` and `I₀`
+/// overflow), as pbrt-v4 writes it.
+#[inline]
+pub fn longitudinal(cos_i: f32, sin_i: f32, cos_o: f32, sin_o: f32, v: f32) -> f32 {
+    let a = cos_i * cos_o / v;
+    let b = sin_i * sin_o / v;
+    if v <= 0.1 {
+        (log_i0(a) - b - 1.0 / v + std::f32::consts::LN_2 + (1.0 / (2.0 * v)).ln()).exp()
+    } else {
+        (-b).exp() * i0(a) / ((1.0 / v).sinh() * 2.0 * v)
+    }
+}
+
+/// The modified Bessel function of the first kind and order 0, its series to ten terms
+/// (pbrt-v4's `I0`; enough for the arguments `longitudinal` gives it, at most 1/0.1).
+#[inline]
+fn i0(x: f32) -> f32 {
+    let (mut sum, mut term) = (1.0f32, 1.0f32);
+    let q = 0.25 * x * x;
+    for k in 1..10 {
+        term *= q / (k * k) as f32;
+        sum += term;
+    }
+    sum
+}
+
+/// `ln I₀(x)`, asymptotic beyond 12 (pbrt-v4's `LogI0`).
+#[inline]
+fn log_i0(x: f32) -> f32 {
+    if x > 12.0 {
+        x + 0.5 * (-(2.0 * std::f32::consts::PI).ln() + (1.0 / x).ln() + 1.0 / (8.0 * x))
+    } else {
+        i0(x).ln()
+    }
 }
 
 /// [F9] What a uniform environment `ambient` gives: what the fibre and the hair behind it

@@ -72,22 +72,18 @@ impl Image {
     }
 
     /// 8-bit RGB, row 0 first, each channel clamped to [0, 1] and rounded.
+    ///
+    /// This and [`Image::to_rgb8_with`] stay on the calling thread on purpose: the window
+    /// converts each frame on its UI thread while a progressive render holds the thread
+    /// pool, and a conversion split over the pool waited behind the render's work, which
+    /// froze the window for a whole pass (tests/face_path_ui.rs caught it).
     pub fn to_rgb8(&self) -> Vec<u8> {
-        self.to_rgb8_by(to_u8)
-    }
-
-    /// 8-bit RGB through `channel`, over rows on the thread pool: the window converts
-    /// every interactive frame (430k pixels in 2.7 ms on one thread, a tenth of the
-    /// frame's budget).
-    fn to_rgb8_by(&self, channel: impl Fn(f32) -> u8 + Sync) -> Vec<u8> {
-        use rayon::prelude::*;
-        let mut out = vec![0u8; self.colour.len() * 3];
-        let row = (self.width as usize).max(1);
-        out.par_chunks_mut(row * 3).zip(self.colour.par_chunks(row)).for_each(|(o, c)| {
-            for (o, c) in o.chunks_exact_mut(3).zip(c) {
-                o.copy_from_slice(&c.to_array().map(&channel));
+        let mut out = Vec::with_capacity(self.colour.len() * 3);
+        for c in &self.colour {
+            for v in c.to_array() {
+                out.push(to_u8(v));
             }
-        });
+        }
         out
     }
 
@@ -96,14 +92,17 @@ impl Image {
     /// With [`WriteOptions::default`] this is [`Image::to_rgb8`].
     pub fn to_rgb8_with(&self, options: &WriteOptions) -> Vec<u8> {
         let gain = exposure_gain(options.exposure);
-        let transfer = options.transfer;
-        self.to_rgb8_by(move |v| {
-            let v = if gain == 1.0 { v } else { v * gain };
-            match transfer {
-                Transfer::Linear => to_u8(v),
-                Transfer::Srgb => to_u8(srgb_oetf(v)),
+        let mut out = Vec::with_capacity(self.colour.len() * 3);
+        for c in &self.colour {
+            for v in c.to_array() {
+                let v = if gain == 1.0 { v } else { v * gain };
+                out.push(match options.transfer {
+                    Transfer::Linear => to_u8(v),
+                    Transfer::Srgb => to_u8(srgb_oetf(v)),
+                });
             }
-        })
+        }
+        out
     }
 
     /// Writes the image to `path` in the format its extension names (see [`ImageFormat`]),

@@ -38,6 +38,37 @@ vec3 P(uint i) { uint k = 3u * (i + 1u); return vec3(pos[k], pos[k + 1u], pos[k 
 
 float gaussian(float s, float x) { return exp(-x * x / (2.0 * s * s)) / (s * sqrt(2.0 * PI)); }
 
+// [F2] I0 by its series to ten terms, ln I0 asymptotic beyond 12, d'Eon's lobe of variance
+// v (in log space for v <= 0.1), and that lobe with the eye turned `shift` along the fibre.
+float bessel_i0(float x) {
+    float sum = 1.0;
+    float term = 1.0;
+    float q = 0.25 * x * x;
+    for (int k = 1; k < 10; k++) {
+        term *= q / float(k * k);
+        sum += term;
+    }
+    return sum;
+}
+float log_bessel_i0(float x) {
+    return x > 12.0 ? x + 0.5 * (-log(2.0 * PI) + log(1.0 / x) + 1.0 / (8.0 * x)) : log(bessel_i0(x));
+}
+float longitudinal(float cos_i, float sin_i, float cos_o, float sin_o, float v) {
+    float a = cos_i * cos_o / v;
+    float b = sin_i * sin_o / v;
+    if (v <= 0.1) {
+        return exp(log_bessel_i0(a) - b - 1.0 / v + 0.69314718 + log(1.0 / (2.0 * v)));
+    }
+    // sinh(1/v) for v > 0.1 is at most sinh(10): no overflow.
+    float x = 1.0 / v;
+    return exp(-b) * bessel_i0(a) / ((0.5 * (exp(x) - exp(-x))) * 2.0 * v);
+}
+float tilted_lobe(float cos_i, float sin_i, float cos_o, float sin_o, float shift, float v) {
+    float sin_s = sin(shift);
+    float cos_s = cos(shift);
+    return longitudinal(cos_i, sin_i, abs(cos_o * cos_s - sin_o * sin_s), sin_o * cos_s + cos_o * sin_s, v);
+}
+
 // [F3]
 float schlick(float f0, float x) { return f0 + (1.0 - f0) * pow(1.0 - clamp(x, 0.0, 1.0), 5.0); }
 
@@ -178,9 +209,11 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     float cos_half_phi = sqrt(max(0.5 + 0.5 * cos_phi, 0.0));
     // [F2]
     float s = longitudinal_width(roughness);
-    float m_r = gaussian(s, 2.0 * theta_h + 2.0 * tilt);
-    float m_tt = gaussian(0.5 * s, 2.0 * theta_h - tilt);
-    float m_trt = gaussian(2.0 * s, 2.0 * theta_h - 4.0 * tilt);
+    float v0 = s * s;
+    float cos_o = sqrt(max(1.0 - sin_o * sin_o, 0.0));
+    float m_r = tilted_lobe(cos_i, sin_i, cos_o, sin_o, 2.0 * tilt, v0);
+    float m_tt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -tilt, 0.25 * v0);
+    float m_trt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -4.0 * tilt, 4.0 * v0);
     // [F3], [F4]
     float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
     float n_r = 0.25 * cos_half_phi * schlick(f0, sqrt(max(0.5 + 0.5 * dot(l, v), 0.0)));
@@ -196,8 +229,7 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     vec3 n_trt = (1.0 - f_trt) * (1.0 - f_trt) * f_trt
         * exp(-sigma_a * (4.0 * sqrt(max(1.0 - 0.75 * a * a, 0.0)) / cos_t)) * trt_azimuth(acos(cos_phi), beta_n);
     // [F5]
-    float inv_cos2 = 1.0 / max(cos_d * cos_d, 0.2);
-    vec3 f_s = (vec3(m_r * n_r) + m_tt * n_tt + m_trt * n_trt) * inv_cos2;
+    vec3 f_s = vec3(m_r * n_r) + m_tt * n_tt + m_trt * n_trt;
     float tr = clamp(tr_in, MIN_TRANSMITTANCE, 1.0);
     vec3 single = f_s * tr;
     // [F10] The azimuth of the light from the eye about the fibre, signed: towards -b
@@ -215,10 +247,10 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     vec3 multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * max(cos_d, 0.2)))
         + max(t_f - vec3(tr), vec3(0.0)) * (a_f + a_b) / (PI * PI);
     for (int k = 0; k < 4; k++) {
-        vec3 f_k = (vec3(m_r * n_r * w_r[k]) + m_tt * n_tt * w_tt[k] + m_trt * n_trt * w_trt[k]) * inv_cos2;
-        quarters[k] = e * cos_i * (f_k * tr + multiple);
+        vec3 f_k = vec3(m_r * n_r * w_r[k]) + m_tt * n_tt * w_tt[k] + m_trt * n_trt * w_trt[k];
+        quarters[k] = e * (f_k * tr + cos_i * multiple);
     }
-    return e * cos_i * (single + multiple);
+    return e * (single + cos_i * multiple);
 }
 
 void main() {
