@@ -97,6 +97,20 @@ impl Xvfb {
                 .expect("start Xvfb"),
         );
         wait_for("the Xvfb socket", 10, || Path::new(&format!("/tmp/.X11-unix/X{n}")).exists().then_some(()));
+        // The socket can be there before the server accepts connections: a window
+        // started then exits with "Failed to open connection to X server" (seen once in a
+        // fresh clone's CI run). A client that connects and asks something is the test.
+        wait_for("the X server to accept a client", 10, || {
+            Command::new("xdotool")
+                .arg("getdisplaygeometry")
+                .env("DISPLAY", &display)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .ok()
+                .filter(|s| s.success())
+                .map(drop)
+        });
         Xvfb { display, _server: server }
     }
 
