@@ -150,12 +150,12 @@ impl grsh_engine::Renderer for EnvironmentBackground {
 }
 
 /// The interactive pipeline (`hybrid`'s stages: ray-traced surfaces, the hair's shadow
-/// cube, hair composited by the GL pass) on a reference scene with strand shader
-/// `shader`, and its `rel_mae` against Mitsuba. So that both hair models are compared
+/// maps, hair composited by the GL pass) on a reference scene with strand shader
+/// `shader`, and its metrics against Mitsuba. So that both hair models are compared
 /// over the same, correct surroundings, the sphere's albedo becomes the A4 renderer's
 /// `kd` divided by π (A4 shading has no 1/π: its `kd` is a Lambertian albedo over π) and
 /// the background is the reference's environment, not the A4 sky.
-fn interactive_rel_mae(name: &str, shader: &str) -> f64 {
+fn interactive_metrics(name: &str, shader: &str) -> reference::Metrics {
     let dir = hair_pbr().join(name);
     let mut sc = reference::load(&dir).unwrap();
     for inst in &mut sc.scene.instances {
@@ -174,6 +174,7 @@ fn interactive_rel_mae(name: &str, shader: &str) -> f64 {
         .with("shadows", stage(&hybrid.shadows))
         .with("compositor", stage(&hybrid.compositor))
         .with("strand_shader", ParamValue::Text(shader.into()));
+    let settings = extra_settings(settings);
     let plan = FramePlan::resolve(&registry, &settings).unwrap();
     let req = FrameRequest {
         scene: &sc.scene,
@@ -215,17 +216,37 @@ fn interactive_rel_mae(name: &str, shader: &str) -> f64 {
     }
     let m = reference::compare(&ours, &theirs).unwrap();
     eprintln!("{name}-{shader}: rel_mae {:.4}, rel_bias {:.3?}", m.rel_mae[3], m.rel_bias);
-    m.rel_mae[3]
+    m
+}
+
+/// `GRSH_PBR_SET=name=value,...` adds frame settings to the interactive renders, for
+/// trying the shadow provider's options against the references without editing this file
+/// (`resolution=1024c` is a count, `filter=1` a number, anything else text; for example
+/// `GRSH_PBR_SET=resolution=1024c,depth_bias=0.0005`). Unset, nothing changes.
+fn extra_settings(mut settings: grsh_engine::FrameSettings) -> grsh_engine::FrameSettings {
+    let list = std::env::var("GRSH_PBR_SET").unwrap_or_default();
+    for item in list.split(',').filter(|s| !s.is_empty()) {
+        let (name, value) = item.split_once('=').unwrap_or_else(|| panic!("GRSH_PBR_SET: {item:?} is not name=value"));
+        let value = match (value.strip_suffix('c').map(str::parse::<u64>), value.parse::<f64>()) {
+            (Some(Ok(n)), _) => ParamValue::Count(n),
+            (_, Ok(x)) => ParamValue::Number(x),
+            _ => ParamValue::Text(value.into()),
+        };
+        settings = settings.with(name, value);
+    }
+    settings
 }
 
 /// Both models' `rel_mae` on `name`, printed; the fibre model must be at least twice as
-/// close to Mitsuba as the seed's and within `bound`.
-fn fibre_is_closer_than_seed(name: &str, bound: f64) {
-    let seed = interactive_rel_mae(name, "seed");
-    let fibre = interactive_rel_mae(name, "fibre");
+/// close to Mitsuba as the seed's and within `bound`; the fibre model's metrics are returned.
+fn fibre_is_closer_than_seed(name: &str, bound: f64) -> reference::Metrics {
+    let seed = interactive_metrics(name, "seed").rel_mae[3];
+    let metrics = interactive_metrics(name, "fibre");
+    let fibre = metrics.rel_mae[3];
     eprintln!("{name}, interactive pipeline against Mitsuba: rel_mae seed {seed:.4}, fibre {fibre:.4}");
     assert!(fibre * 2.0 <= seed, "{name}: fibre {fibre} is not 2x closer than seed {seed}");
     assert!(fibre < bound, "{name}: fibre rel_mae {fibre}, bound {bound}");
+    metrics
 }
 
 /// The bound, 0.25 (measured 0.063; seed 4.5).
@@ -238,26 +259,35 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// Measured 0.297 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
+/// Measured 0.296 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
 /// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB,
 /// 0.379 before each pixel saw its own part of a fibre's width, `seen_part` in gl-hair,
 /// and 0.314 before d'Eon's lobes replaced the Gaussians, which were 40 % too dark at the
-/// tips' oblique light, `plugins/path/tests/fibre_fit.rs`): the lock is still less red
-/// than Mitsuba's (rel_bias red 0.15, green 0.02), whose multiple scattering is a quarter
-/// to a half of its red, where the fibre model's dual scattering adds a few percent. This
-/// pins what is reached, so that it does not slip back; the 0.25 is the ignored
-/// test below.
+/// tips' oblique light, `plugins/path/tests/fibre_fit.rs`). The forward-scattered light
+/// of [F7]–[F8] (engine/src/fibre.rs) brought the lock's red from 15 % under Mitsuba's
+/// to 7 % (rel_bias 0.051 → 0.013) without moving rel_mae: what is left is per pixel, not
+/// colour. Scaling each band of rows to Mitsuba's mean in each channel gives 0.283 at
+/// best; with shadows off in both renderers the fibre model is 0.25 from the path
+/// tracer's 512-spp image (whose `h` binned to quarters as [F10] bins it is within its noise
+/// of the unbinned one), and finer deep opacity maps get nearer (`GRSH_PBR_SET=
+/// resolution=2048c,filter=1,depth_bias=0.0005` 0.267): the fibre-to-fibre shadows and the
+/// pixels' share of each fibre are the rest. This pins what is reached, so that it does not
+/// slip back; the 0.25 is the ignored test below.
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
 fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
-    fibre_is_closer_than_seed("swatch", 0.31);
+    let m = fibre_is_closer_than_seed("swatch", 0.31);
+    // The colour: 0.072, 0.002, 0.058 in R, G, B (0.148, 0.024, 0.056 before the
+    // forward-scattered light), 0.013 pooled.
+    assert!(m.rel_bias[..3].iter().all(|&b| b < 0.1), "swatch: rel_bias {:?}", m.rel_bias);
+    assert!(m.rel_bias[3] < 0.03, "swatch: rel_bias {:?}", m.rel_bias);
 }
 
 #[test]
-#[ignore = "open: the fibre model's swatch is 0.297 from Mitsuba, not under 0.25: less red (too little multiple scattering), while its single scattering is within 3 % of Chiang's BSDF (plugins/path/tests/fibre_fit.rs)"]
+#[ignore = "open: the fibre model's swatch is 0.296 from Mitsuba, not under 0.25: its colour is within 7 % in each channel, the rest is per pixel (fibre-to-fibre shadows finer than the deep opacity maps, each pixel's share of a fibre); see the pinned test above"]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
     fibre_is_closer_than_seed("swatch", 0.25);
 }

@@ -43,20 +43,29 @@
 //!   `E · T · f_s` with `E` the light after falloff and surface shadows and `T` the hair
 //!   transmittance towards the light (the shadow providers'). d'Eon's lobes are
 //!   normalised with the projected solid angle, so no `cos θ_i` and no `1/cos² θ_d`
-//!   appear (the multiple scattering below keeps its `cos θ_i`).
+//!   appear (the backscattering below keeps its `cos θ_i`).
 //! - [F6] Average attenuations of one fibre: forward `a_f = (1 − f0)² exp(−σa · 2√(1 − a₀²/4))`,
 //!   backward `a_b = f0 + (1 − f0)² f0 exp(−σa · 4√(1 − ¾a₀²))` (R and TRT), `a₀ = 1/η`.
 //!   Multiple backscattering (Zinke's series, first two terms):
 //!   `A_b = min(a_b a_f²/(1 − a_f²) + a_b³ a_f²/(1 − a_f²)³, 1)` with `a_f²` at most 0.9.
-//! - [F7] Strands in front towards the light: `n = ln T / ln(1 − o)` with `o` the
-//!   opacity one strand has in the shadow map ([`STRAND_OPACITY`]); the forward-scattered
-//!   fraction reaching the point `T_f = d_f a_fⁿ` (`d_f = 0.7`), its spread
-//!   `σ_f² = n s_TT²`.
-//! - [F8] Multiple scattering, with `d_b = 0.7`:
-//!   `E cos θ_i [T_f d_b A_b g(√(2 s² + σ_f²), θ_h) / (π cos θ_d) + max(T_f − T, 0) (a_f + a_b) / π²]`.
-//!   The light the hair in front scatters forward reaches shadowed strands coloured and
-//!   softened instead of being cut off, and every lit strand is brightened by its
-//!   neighbours' backscattering.
+//! - [F7] Strands in front towards the light: the shadow maps' optical depth
+//!   `n = −ln T` is the expected number of fibres a ray to the light crosses (deep
+//!   opacity's `absorption` 1, its default: a texel covered once lets `e⁻¹` through). Each
+//!   crossing passes `a_f` of what meets the fibre on forward, so over a Poisson number of
+//!   crossings the light arriving directly or forward-scattered is
+//!   `T_f = Σ_k e⁻ⁿ nᵏ/k! a_fᵏ = T^(1 − a_f)` per channel, spread along the fibre by
+//!   `σ_f² = n s_TT²`. (The first form, `d_f a_fⁿ` with `n` counted at half a strand's
+//!   opacity, lay below `T` almost everywhere, so the forward-scattered part vanished and
+//!   shadowed strands came out grey where Mitsuba's are red-brown.)
+//! - [F8] Multiple scattering, with `d_b = d_f = 0.7`: backscattering of all that arrives,
+//!   `E cos θ_i T_f d_b A_b g(√(2 s² + σ_f²), θ_h) / (π cos θ_d)`, plus the forward-scattered
+//!   part scattered once more, `E d_f (T_f − T) Σ_p A_p M_p(σ_p² + σ_f²) / 2π`: the lobes
+//!   [F2] widened by the spread, each with its average attenuation (`A_R = f0`,
+//!   `A_TT = a_f`, `A_TRT = a_b − f0`) and, since that light arrives from all round the
+//!   fibre, spread evenly over the azimuth. Against Mitsuba's swatch (`tests/pbr_reference.rs`)
+//!   the image's red went from 15 % short to 7 % (blue stays 6 % over), shadowed strands
+//!   red-brown as Mitsuba's are; an isotropic `(a_f + a_b)/π²` in place of the lobes put
+//!   that light at the tips (2× Mitsuba's red there) rather than in the highlight.
 //! - [F9] Ambient (a uniform environment): `ambient · (a_b + d_b A_b)`, the back-scattered
 //!   part (what goes forward is lost among the strands behind).
 //!
@@ -80,13 +89,9 @@ use glam::Vec3;
 
 use crate::lighting::{HairMaterial, Pigment};
 
-/// The opacity one strand has in a hair shadow map, for turning a transmittance into a
-/// number of strands ([F7]). A fully shadowed point of a binary map (transmittance
-/// [`MIN_TRANSMITTANCE`]) then lies behind 8 strands.
-pub const STRAND_OPACITY: f32 = 0.5;
-
-/// The least hair transmittance the model sees: points behind any number of strands
-/// still get the multiple-scattered light ([F8]). `(1 − o)⁸` with `o` = [`STRAND_OPACITY`].
+/// The least hair transmittance the model sees, so that points behind any number of
+/// strands still get the multiple-scattered light ([F8]): read as an optical depth
+/// ([F7]), a fully shadowed point of a binary map lies behind `ln 256` ≈ 5.5 fibres.
 pub const MIN_TRANSMITTANCE: f32 = 1.0 / 256.0;
 
 /// Zinke et al.'s density factors.
@@ -229,13 +234,17 @@ pub fn radiance(p: &FibreParams, t: Vec3, v: Vec3, l: Vec3, e: Vec3, transmittan
     let single = f_s * tr;
     // [F6], [F7]
     let (a_f, a_b, big_a_b) = attenuations(p);
-    let n = tr.ln() / (1.0 - STRAND_OPACITY).ln();
-    let t_f = D_F * Vec3::new(a_f.x.powf(n), a_f.y.powf(n), a_f.z.powf(n));
-    let spread = (2.0 * s * s + n * 0.25 * s * s).sqrt();
+    let n = -tr.ln();
+    let t_f = Vec3::new(tr.powf(1.0 - a_f.x), tr.powf(1.0 - a_f.y), tr.powf(1.0 - a_f.z));
+    let v_f = n * 0.25 * v0;
     // [F8]
-    let multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * cos_d.max(0.2)))
-        + (t_f - Vec3::splat(tr)).max(Vec3::ZERO) * (a_f + a_b) / (PI * PI);
-    e * (single + cos_i * multiple)
+    let back = cos_i * t_f * D_B * big_a_b * (gaussian((2.0 * v0 + v_f).sqrt(), 2.0 * theta_h) / (PI * cos_d.max(0.2)));
+    let g_r = tilted_lobe(cos_i, sin_i, cos_o, sin_o, 2.0 * p.tilt, v0 + v_f);
+    let g_tt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -p.tilt, 0.25 * v0 + v_f);
+    let g_trt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -4.0 * p.tilt, 4.0 * v0 + v_f);
+    let lobes = Vec3::splat(g_r * f0) + g_tt * a_f + g_trt * (a_b - Vec3::splat(f0));
+    let scattered = D_F * (t_f - Vec3::splat(tr)) * lobes / (2.0 * PI);
+    e * (single + back + scattered)
 }
 
 /// [F2] d'Eon et al.'s longitudinal lobe of variance `v` with the eye's direction turned by

@@ -28,7 +28,6 @@ uniform vec3 light_falloff[4];
 uniform vec4 material[16];
 
 const float PI = 3.14159265358979;
-const float STRAND_OPACITY = 0.5;
 const float MIN_TRANSMITTANCE = 1.0 / 256.0;
 const float D_F = 0.7;
 const float D_B = 0.7;
@@ -240,17 +239,21 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     vec3 w_trt[4];
     across_weights(x, phi, w_r, w_tt, w_trt);
     // [F6] (computed once per point by the caller), [F7]
-    float n = log(tr) / log(1.0 - STRAND_OPACITY);
-    vec3 t_f = D_F * pow(a_f, vec3(n));
-    float spread = sqrt(2.0 * s * s + n * 0.25 * s * s);
+    float n = -log(tr);
+    vec3 t_f = pow(vec3(tr), vec3(1.0) - a_f);
+    float v_f = n * 0.25 * v0;
     // [F8]
-    vec3 multiple = t_f * D_B * big_a_b * (gaussian(spread, 2.0 * theta_h) / (PI * max(cos_d, 0.2)))
-        + max(t_f - vec3(tr), vec3(0.0)) * (a_f + a_b) / (PI * PI);
+    vec3 back = cos_i * t_f * D_B * big_a_b * (gaussian(sqrt(2.0 * v0 + v_f), 2.0 * theta_h) / (PI * max(cos_d, 0.2)));
+    float g_r = tilted_lobe(cos_i, sin_i, cos_o, sin_o, 2.0 * tilt, v0 + v_f);
+    float g_tt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -tilt, 0.25 * v0 + v_f);
+    float g_trt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -4.0 * tilt, 4.0 * v0 + v_f);
+    vec3 lobes = vec3(g_r * f0) + g_tt * a_f + g_trt * (a_b - vec3(f0));
+    vec3 multiple = back + D_F * (t_f - vec3(tr)) * lobes / (2.0 * PI);
     for (int k = 0; k < 4; k++) {
         vec3 f_k = vec3(m_r * n_r * w_r[k]) + m_tt * n_tt * w_tt[k] + m_trt * n_trt * w_trt[k];
-        quarters[k] = e * (f_k * tr + cos_i * multiple);
+        quarters[k] = e * (f_k * tr + multiple);
     }
-    return e * (single + cos_i * multiple);
+    return e * (single + multiple);
 }
 
 void main() {
