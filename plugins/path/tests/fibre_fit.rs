@@ -36,8 +36,9 @@ fn fit_over_exact() -> Vec<(f32, f32, Vec3)> {
                 .map(|k| HairBsdf::new(&model, -1.0 + (k as f32 + 0.5) * 2.0 / n as f32).eval(local(v), local(l)))
                 .sum::<Vec3>()
                 / n as f32;
-            // The fit at full transmittance less its multiple scattering there ([F8]'s
-            // first term times cos θ_i; the second is 0 at T = 1).
+            // The fit at full transmittance less its multiple scattering there: [F8]'s
+            // backscattering, with T_f = T^(1 − a_f) = 1 and d_b = 0.7 (the
+            // forward-scattered part, d_f (T_f − T), is 0 at T = 1).
             let (sin_i, sin_o) = (t.dot(l), t.dot(v));
             let theta_h = 0.5 * (sin_i.asin() + sin_o.asin());
             let cos_d = (0.5 * (sin_o.asin() - sin_i.asin())).cos();
@@ -46,8 +47,7 @@ fn fit_over_exact() -> Vec<(f32, f32, Vec3)> {
             let g = (-(2.0 * theta_h).powi(2) / (2.0 * spread * spread)).exp()
                 / (spread * (2.0 * std::f32::consts::PI).sqrt());
             let (_, _, big_a_b) = attenuations(&p);
-            let multiple =
-                0.7 * 0.7 * big_a_b * g / (std::f32::consts::PI * cos_d.max(0.2)) * (1.0 - sin_i * sin_i).sqrt();
+            let multiple = 0.7 * big_a_b * g / (std::f32::consts::PI * cos_d.max(0.2)) * (1.0 - sin_i * sin_i).sqrt();
             let single = radiance(&p, t, v, l, Vec3::ONE, 1.0) - multiple;
             println!(
                 "y {y:5.1} x {x:5.1}: theta_i {:6.1}, theta_o {:6.1}: exact {:.5?}, fit {:.5?}, fit/exact {:.3?}",
