@@ -139,7 +139,15 @@ impl grsh_engine::Renderer for EnvironmentBackground {
         job: &grsh_engine::RenderJob<'_>,
         ctx: &grsh_engine::RenderContext<'_>,
     ) -> grsh_engine::Result<grsh_engine::RenderOutput> {
-        let mut out = grsh_engine::Renderer::render(&grsh_raytracer::RayTracer, job, ctx)?;
+        // One sample per pixel for the surfaces: at more, the A4 sky of the samples that miss
+        // the sphere would mix into its edge pixels (a bright rim) before the environment
+        // replaces the pixels that miss it altogether. The hair compositor still gets the
+        // frame's samples.
+        let job = grsh_engine::RenderJob {
+            options: grsh_engine::RenderOptions { samples_per_pixel: 1, ..job.options },
+            ..*job
+        };
+        let mut out = grsh_engine::Renderer::render(&grsh_raytracer::RayTracer, &job, ctx)?;
         for (c, d) in out.image.colour.iter_mut().zip(&out.image.depth) {
             if d.is_infinite() {
                 *c = self.0;
@@ -169,7 +177,12 @@ fn interactive_metrics(name: &str, shader: &str) -> reference::Metrics {
     registry.register_renderer(EnvironmentBackground(sc.ambient)).unwrap();
     let hybrid = registry.preset("hybrid").unwrap();
     let stage = |s: &Option<String>| ParamValue::Text(s.clone().unwrap());
+    // 16 samples per pixel, as a final render asks for them (`--samples 16`): gl-hair
+    // draws the strands 4 × 4 times finer and averages, so that two fibres side by side in a pixel each cover their own part of
+    // it (coverage blending at one sample counts them as overlapping: swatch 0.280 against
+    // 0.233 with 16). Mitsuba's references have 1024.
     let settings = grsh_engine::FrameSettings::new()
+        .with("samples", ParamValue::Count(16))
         .with("renderer", ParamValue::Text("raytracer-environment".into()))
         .with("shadows", stage(&hybrid.shadows))
         .with("compositor", stage(&hybrid.compositor))
@@ -249,7 +262,7 @@ fn fibre_is_closer_than_seed(name: &str, bound: f64) -> reference::Metrics {
     metrics
 }
 
-/// The bound, 0.25 (measured 0.063; seed 4.5).
+/// The bound, 0.25 (measured 0.051; seed 4.7).
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
@@ -259,35 +272,26 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// Measured 0.296 (seed 35; it was 0.81 before the longitudinal lobes were made Gaussians
-/// in θ_i + θ_o, the TRT lobe given its azimuthal width and the hair framebuffer sRGB,
-/// 0.379 before each pixel saw its own part of a fibre's width, `seen_part` in gl-hair,
-/// and 0.314 before d'Eon's lobes replaced the Gaussians, which were 40 % too dark at the
-/// tips' oblique light, `plugins/path/tests/fibre_fit.rs`). The forward-scattered light
-/// of [F7]–[F8] (engine/src/fibre.rs) brought the lock's red from 15 % under Mitsuba's
-/// to 7 % (rel_bias 0.051 → 0.013) without moving rel_mae: what is left is per pixel, not
-/// colour. Scaling each band of rows to Mitsuba's mean in each channel gives 0.283 at
-/// best; with shadows off in both renderers the fibre model is 0.25 from the path
-/// tracer's 512-spp image (whose `h` binned to quarters as [F10] bins it is within its noise
-/// of the unbinned one), and finer deep opacity maps get nearer (`GRSH_PBR_SET=
-/// resolution=2048c,filter=1,depth_bias=0.0005` 0.267): the fibre-to-fibre shadows and the
-/// pixels' share of each fibre are the rest. This pins what is reached, so that it does not
-/// slip back; the 0.25 is the ignored test below.
+/// The bound, 0.25, and the colour (measured 0.233; seed 35). The history:
+/// 0.81 before the longitudinal lobes were Gaussians in θ_i + θ_o, the TRT lobe had its
+/// azimuthal width and the hair framebuffer was sRGB; 0.379 before each pixel saw its own
+/// part of a fibre's width (`seen_part` in gl-hair); 0.314 before d'Eon's lobes replaced
+/// the Gaussians (40 % too dark at the tips' oblique light, `plugins/path/tests/
+/// fibre_fit.rs`); 0.296 with the forward-scattered light of [F7]–[F8] (engine/src/
+/// fibre.rs), which brought the lock's red from 15 % under Mitsuba's to 7 %. Then three
+/// changes: a deep opacity frustum fitted to the hair (about four times the texels of a
+/// cube face on the lock), a strand's own coverage left out of its lookup (so finer maps
+/// do not darken it) with `depth_bias` 0.0015, and the strands supersampled at these 16
+/// samples: 0.233.
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
     ignore = "../shared/reference/hair-pbr is absent: the reference renders ship with the project's CI, not with clones"
 )]
-fn interactive_swatch_is_closer_to_mitsuba_with_fibre_than_seed() {
-    let m = fibre_is_closer_than_seed("swatch", 0.31);
-    // The colour: 0.072, 0.002, 0.058 in R, G, B (0.148, 0.024, 0.056 before the
-    // forward-scattered light), 0.013 pooled.
+fn interactive_swatch_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_seed() {
+    let m = fibre_is_closer_than_seed("swatch", 0.25);
+    // The colour: 0.077, 0.009, 0.051 in R, G, B (0.148, 0.024, 0.056 before the
+    // forward-scattered light), 0.019 pooled.
     assert!(m.rel_bias[..3].iter().all(|&b| b < 0.1), "swatch: rel_bias {:?}", m.rel_bias);
     assert!(m.rel_bias[3] < 0.03, "swatch: rel_bias {:?}", m.rel_bias);
-}
-
-#[test]
-#[ignore = "open: the fibre model's swatch is 0.296 from Mitsuba, not under 0.25: its colour is within 7 % in each channel, the rest is per pixel (fibre-to-fibre shadows finer than the deep opacity maps, each pixel's share of a fibre); see the pinned test above"]
-fn interactive_swatch_is_within_a_quarter_of_mitsuba() {
-    fibre_is_closer_than_seed("swatch", 0.25);
 }

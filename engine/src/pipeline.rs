@@ -49,7 +49,11 @@ pub const STAGE_KEYS: [&str; 5] = ["renderer", "accelerator", "shadows", "strand
 /// which decide how the image is written.
 pub fn frame_params() -> Vec<ParamSpec> {
     vec![
-        ParamSpec::optional("samples", ParamValue::Count(1), "samples per pixel (the ray tracer rounds down to a square)"),
+        ParamSpec::optional(
+            "samples",
+            ParamValue::Count(1),
+            "samples per pixel (the ray tracer rounds down to a square; gl-hair draws the strands on that square's grid, up to 4 x 4)",
+        ),
         ParamSpec::optional("seed", ParamValue::Number(0.0), "seed of every random choice: same seed, same image"),
         ParamSpec::optional(
             "shadow_rays",
@@ -409,8 +413,10 @@ pub struct StrandLighting<'a> {
 }
 
 impl StrandLighting<'_> {
-    /// The light `li` sends to point `p`, or `None` where none arrives.
-    pub fn light(&self, li: usize, p: Vec3, offset: f32, shadow_rays: &mut u64) -> Option<LightSample> {
+    /// The light `li` sends to point `p` on a strand of `radius` (world units), or `None`
+    /// where none arrives.
+    pub fn light(&self, li: usize, p: Vec3, radius: f32, shadow_rays: &mut u64) -> Option<LightSample> {
+        let offset = strand_ray_offset(p, radius);
         let light = &self.lights[li];
         let to_light = light.position.as_vec3() - p;
         let d = to_light.length();
@@ -427,7 +433,7 @@ impl StrandLighting<'_> {
         // the shadow ray is not traced, which on the face demo is most of the points
         // behind the head. Elsewhere a multiple-scattering model sees at least
         // `min_transmittance`.
-        let v: f32 = self.providers.iter().map(|s| s.visibility(li, p)).product::<f32>();
+        let v: f32 = self.providers.iter().map(|s| s.strand_visibility(li, p, radius)).product::<f32>();
         if v <= 0.0 {
             return None;
         }
@@ -442,16 +448,16 @@ impl StrandLighting<'_> {
     }
 }
 
-/// The light that reaches strand point `p` from each light ([`StrandLighting::light`]).
-/// This is the one place strand points find their lights, for joints and for curve hits
-/// alike.
+/// The light that reaches strand point `p` (on a strand of `radius`) from each light
+/// ([`StrandLighting::light`]). This is the one place strand points find their lights,
+/// for joints and for curve hits alike.
 pub fn strand_lights<'a>(
     lighting: StrandLighting<'a>,
     p: Vec3,
-    offset: f32,
+    radius: f32,
     shadow_rays: &'a mut u64,
 ) -> impl Iterator<Item = LightSample> + 'a {
-    (0..lighting.lights.len()).filter_map(move |li| lighting.light(li, p, offset, shadow_rays))
+    (0..lighting.lights.len()).filter_map(move |li| lighting.light(li, p, radius, shadow_rays))
 }
 
 /// Renders one frame (or the window of it that `req` names) the way `plan` says.
@@ -602,6 +608,7 @@ fn composited(
         strands: &strands,
         background: &traced.image,
         blend,
+        samples: job.options.samples_per_pixel,
         params: compositor_params,
     })?;
     stages.extend(out.timings.iter().copied());
@@ -686,9 +693,8 @@ fn light_joints(plan: &FramePlan, job: &RenderJob<'_>, parts: &HairParts, lighti
                                 colour,
                                 material,
                             };
-                            let offset = strand_ray_offset(p, strand[j].1 * radius_scale);
                             let mut rays = 0;
-                            let mut lights = strand_lights(lighting, p, offset, &mut rays);
+                            let mut lights = strand_lights(lighting, p, radii[j], &mut rays);
                             let c = shader.shade(&point, job.ambient, &mut lights);
                             [c.x, c.y, c.z, rgba[3]]
                         })
@@ -858,11 +864,10 @@ fn joint_visibility(
                             *t = [0; 4];
                             continue;
                         }
-                        let offset = strand_ray_offset(*p, *r);
                         // A point has four bytes, one per light (`gpu_model` allows no more).
                         for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {
                             *b = lighting
-                                .light(li, *p, offset, &mut rays)
+                                .light(li, *p, *r, &mut rays)
                                 .map_or(0, |l| transmittance_byte(l.transmittance));
                         }
                     }

@@ -146,6 +146,15 @@ pub trait Collider: Send + Sync {
 pub trait ShadowProvider: Send + Sync {
     /// 1 when fully lit, 0 when fully shadowed.
     fn visibility(&self, light: usize, point: Vec3) -> f32;
+    /// The visibility of a point on the centre line of a strand of `radius` (world
+    /// units) that is itself one of the provider's occluders. A strand's shading model
+    /// already accounts for the fibre's own shadow (its back half is lit through the
+    /// fibre), so a provider that can tell the strand's own share of the occlusion at the
+    /// point leaves it out; one that cannot returns [`ShadowProvider::visibility`].
+    fn strand_visibility(&self, light: usize, point: Vec3, radius: f32) -> f32 {
+        let _ = radius;
+        self.visibility(light, point)
+    }
 }
 
 /// Builds [`ShadowProvider`]s for the lights of a render from geometry the ray tracer
@@ -386,6 +395,9 @@ pub struct CompositeJob<'a> {
     /// Blend strands back to front with their alpha (the seed's pixel blending); `false`
     /// draws them opaque (the seed's `NO_PIXEL_BLEND`).
     pub blend: bool,
+    /// The frame's samples per pixel ([`RenderOptions::samples_per_pixel`]): a compositor
+    /// that can anti-alias the strands beyond their analytic coverage uses them.
+    pub samples: u32,
     /// The compositor's own parameters.
     pub params: &'a StageParams,
 }

@@ -14,10 +14,24 @@
 //! texel rows) are the engine's [`grsh_engine::cube_faces`], the same as the shadow
 //! cube's.
 //!
+//! # What each light's maps look at
+//!
+//! A light outside the hair's bounds (radii included) whose hair fits in less than 90°
+//! gets **one square frustum fitted around the hair**, along the direction to the
+//! bounds' centre, just wide enough to hold every strand and a few texels of margin for
+//! the filter (face 0; the other five stay empty). A cube face spreads its texels over
+//! 90°, of which a head or a lock seen from a light a few sizes away fills a small part;
+//! the fitted frustum puts them all on the hair. Its magnification over a cube face is
+//! at most 3× (a half-angle of about 18° at the narrowest): finer than that the texels
+//! would be smaller than the strands' spacing, and the per-joint lookups would see single
+//! strands' shadows as speckle, while the build, one sample per texel of a strand's
+//! projected length, costs more with every step. A light among the hair, or hair that
+//! surrounds it, keeps the six 90° faces of a cube.
+//!
 //! # How the maps are built
 //!
 //! For each light, every strand segment (in world space, radii scaled by the matrix's
-//! mean scale `|det|^(1/3)`) is clipped to each of the six faces it crosses and walked in
+//! mean scale `|det|^(1/3)`) is clipped to each face it crosses and walked in
 //! screen space with one sample per texel of its projected length. Each sample carries
 //! the area the strand covers there, in texels² (projected length × projected diameter),
 //! and is **splatted bilinearly** onto the four texels whose centres surround it (a
@@ -48,7 +62,8 @@
 //!
 //! # Lookup
 //!
-//! [`ShadowProvider::visibility`] picks the face of the dominant axis of `p − light` and
+//! [`ShadowProvider::visibility`] picks the face (the fitted frustum, or the cube face of
+//! the dominant axis of `p − light`) and
 //! projects `p`. Over the texels within `filter` texels of the projection (a separable
 //! tent, `filter = 1` being bilinear) it takes the weighted mean of the first hair depth
 //! (over texels that have one) and of each layer's coverage, and looks the point's depth
@@ -58,7 +73,17 @@
 //! lit (the neighbours' first depths average to about the point's own, where each on its
 //! own would put it behind the nearer ones' hair), and the result is continuous in the
 //! point's position and fractional. `z` is first moved `depth_bias · d0` nearer the
-//! light, so that a strand's own points do not shadow themselves. A point in front of the
+//! light, so that a strand's own points do not shadow themselves.
+//!
+//! A point on a strand (the hair pipeline's lookups, [`ShadowProvider::strand_visibility`]
+//! with the strand's radius) also leaves out **its own strand's coverage**: its samples
+//! lie at its own depth, in the layer the point falls in, where the linear profile
+//! spreads them over the layer's thickness, so a point would be shadowed by part of its
+//! own fibre, the more so the finer the maps. The fibre's own shadow is the shading
+//! model's business (its BSDF lights the fibre's whole cross-section), so the strand's
+//! expected share of the filtered coverage, its projected diameter in texels times the
+//! tent's overlap with its own bilinear splat, is taken out of that layer. Surfaces get
+//! the plain lookup. A point in front of the
 //! first hair depth is lit; a point within `near` (`1e-5·(1 + |light|∞)`) of the light, a
 //! light index out of range and a face no hair reaches are lit. A fully covering layer of
 //! hair with `absorption` 1 lets `e⁻¹` through.
@@ -131,7 +156,7 @@ impl Default for DeepOpacityOptions {
             layer_thickness: 0.02,
             absorption: 1.0,
             filter: 1.5,
-            depth_bias: 0.002,
+            depth_bias: 0.0015,
         }
     }
 }
@@ -187,7 +212,7 @@ impl DeepOpacityFactory {
             ParamSpec::optional(
                 "resolution",
                 ParamValue::Count(u64::from(o.resolution)),
-                "texels on a side of each of the six faces of a light's maps",
+                "texels on a side of a light's maps: of its frustum fitted to the hair, or of each of six cube faces around a light among the hair",
             ),
             ParamSpec::optional(
                 "layers",
@@ -245,7 +270,7 @@ impl ShadowProviderFactory for DeepOpacityFactory {
         "deep-opacity"
     }
     fn summary(&self) -> &str {
-        "deep opacity maps (Yuksel & Keyser 2008): per light six faces of hair opacity in depth layers, filtered, a fractional transmittance per point"
+        "deep opacity maps (Yuksel & Keyser 2008): per light hair opacity in depth layers over a frustum fitted to the hair (six cube faces for a light among it), filtered, a fractional transmittance per point"
     }
     fn params(&self) -> &[ParamSpec] {
         &self.specs

@@ -9,7 +9,7 @@ use grsh_engine::budget;
 use grsh_engine::cube_faces::{
     clip_coords, clip_segment, dominant_face, near_depth, view_projection, WorldStrands, FACE_COUNT,
 };
-use grsh_engine::glam::{Mat4, Vec3};
+use grsh_engine::glam::{Mat4, Vec3, Vec4};
 use grsh_engine::{CurveSet, EngineError, PointLight, Result, ShadowProvider};
 use rayon::prelude::*;
 
@@ -32,10 +32,136 @@ pub struct FaceMaps {
     pub opacity: Vec<f32>,
 }
 
-/// One light's six faces (a face no hair reaches is empty).
+/// How a light's maps look at the hair.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum View {
+    /// Six 90° faces around the light: for a light among the hair, or hair around it
+    /// wider than one face.
+    Cube,
+    /// One square frustum fitted around the hair, in face 0: `right` and `up` (divided
+    /// by the tangent of its half-angle) and `axis` give a point's clip coordinates as
+    /// a cube face's basis does. Its texels all fall on the hair, where a cube face's
+    /// 90° mostly miss it.
+    Fitted { right: Vec3, up: Vec3, axis: Vec3, zoom: f32 },
+}
+
+/// The most a fitted frustum magnifies the maps over a cube face (a half-angle of
+/// `atan(1/MAX_ZOOM)` at the narrowest): beyond it a light's texels would be finer than
+/// the strands' spacing, and the lookups at the strands' joints would see single strands'
+/// shadows as speckle. It also bounds the build's cost, one sample per texel of each
+/// strand's projected length: on the face demo's long hair (`grsh bench face`) the maps
+/// took 210 ms as cube faces, 323 ms at 2×, 489 ms at 3× and 1.5 s at 4× (where the
+/// samples overflow what the bins record, and both passes walk the segments again); the
+/// Mitsuba swatch (`tests/pbr_reference.rs`, 16 samples) was 0.242, 0.236 and 0.233 from
+/// the reference at 2×, 3× and 4×.
+const MAX_ZOOM: f32 = 3.0;
+
+impl View {
+    /// The view of `hair` from a light at `light`, for maps of `resolution` texels a
+    /// side looked up with a tent of `filter` texels (kept free at a fitted frustum's
+    /// edges): one frustum around the hair where the light lies outside its bounds and
+    /// the hair fits in less than a cube face's 90°, six faces otherwise.
+    fn fit(hair: &WorldStrands, light: Vec3, resolution: u32, filter: f32, near: f32) -> View {
+        // The hair's bounds, radii included.
+        let (lo, hi) = hair
+            .points
+            .par_iter()
+            .with_min_len(4096)
+            .map(|p| (p.truncate() - Vec3::splat(p.w), p.truncate() + Vec3::splat(p.w)))
+            .reduce(|| (Vec3::INFINITY, Vec3::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
+        if !(lo.is_finite() && hi.is_finite()) {
+            return View::Cube;
+        }
+        let centre = 0.5 * (lo + hi);
+        let axis = (centre - light).normalize_or_zero();
+        // A light inside the bounds (or at their centre) looks every way.
+        let inside = light.cmpge(lo).all() && light.cmple(hi).all();
+        if inside || axis == Vec3::ZERO {
+            return View::Cube;
+        }
+        let helper = if axis.y.abs() < 0.9 { Vec3::Y } else { Vec3::X };
+        let right = axis.cross(helper).normalize();
+        let up = right.cross(axis);
+        // The half-angle's tangent that holds every point, sphere around it included.
+        let t = hair
+            .points
+            .par_iter()
+            .with_min_len(4096)
+            .map(|p| {
+                let d = p.truncate() - light;
+                let z = axis.dot(d) - p.w;
+                // Behind the light's near plane, or not a number: no frustum holds it.
+                if z.is_nan() || z <= near {
+                    return f32::INFINITY;
+                }
+                (right.dot(d).abs().max(up.dot(d).abs()) + p.w) / z
+            })
+            .reduce(|| 0.0, f32::max);
+        // Room at the edges for the lookup filter and the splats, then the zoom's limit.
+        let margin = 1.0 + 2.0 * (filter + 2.0) / resolution as f32;
+        let t = (t * margin).max(1.0 / MAX_ZOOM);
+        if !(t.is_finite() && t < 1.0) {
+            return View::Cube;
+        }
+        View::Fitted { right: right / t, up: up / t, axis, zoom: 1.0 / t }
+    }
+
+    /// The face `d` (relative to the light) falls in.
+    #[inline]
+    fn face(&self, d: Vec3) -> usize {
+        match self {
+            View::Cube => dominant_face(d),
+            View::Fitted { .. } => 0,
+        }
+    }
+
+    /// How much larger than on a cube face a length across the view appears: a
+    /// strand's projected width in texels is its diameter over its depth, times this,
+    /// times half the resolution.
+    #[inline]
+    fn zoom(&self) -> f32 {
+        match *self {
+            View::Cube => 1.0,
+            View::Fitted { zoom, .. } => zoom,
+        }
+    }
+
+    /// How many faces there are: 0..faces() are the ones to draw.
+    fn faces(&self) -> usize {
+        match self {
+            View::Cube => FACE_COUNT,
+            View::Fitted { .. } => 1,
+        }
+    }
+
+    /// `(x, y, w)` of `d` (relative to the light) in face `face`: inside the face where
+    /// `|x| ≤ w` and `|y| ≤ w`.
+    #[inline]
+    fn clip(&self, face: usize, d: Vec3) -> Vec3 {
+        match *self {
+            View::Cube => clip_coords(face, d),
+            View::Fitted { right, up, axis, .. } => Vec3::new(right.dot(d), up.dot(d), axis.dot(d)),
+        }
+    }
+
+    /// Face `face`'s world-to-clip matrix, as [`view_projection`]'s for a cube face.
+    fn view_projection(&self, face: usize, light: Vec3, near: f32) -> Mat4 {
+        match *self {
+            View::Cube => view_projection(face, light, near),
+            View::Fitted { right, up, axis, .. } => {
+                let row = |v: Vec3, c: f32| Vec4::new(v.x, v.y, v.z, c - v.dot(light));
+                let (x, y, w) = (row(right, 0.0), row(up, 0.0), row(axis, 0.0));
+                Mat4::from_cols(x, y, row(axis, -2.0 * near), w).transpose()
+            }
+        }
+    }
+}
+
+/// One light's faces (a face no hair reaches is empty).
 struct LightMaps {
     light: Vec3,
     near: f32,
+    view: View,
     /// The layers' bounds behind the first hair depth, `layers + 1` of them from 0.
     bounds: Vec<f32>,
     faces: [FaceMaps; FACE_COUNT],
@@ -67,6 +193,7 @@ struct Screen {
 struct Raster {
     res: usize,
     near: f32,
+    view: View,
 }
 
 impl Raster {
@@ -75,16 +202,19 @@ impl Raster {
     fn to_screen(&self, c: Vec3, r: f32) -> Screen {
         let half = 0.5 * self.res as f32;
         let iw = 1.0 / c.z;
-        Screen { x: (c.x * iw + 1.0) * half, y: (c.y * iw + 1.0) * half, w: c.z, width: 2.0 * r * iw * half, face: 0 }
+        let width = 2.0 * r * iw * half * self.view.zoom();
+        Screen { x: (c.x * iw + 1.0) * half, y: (c.y * iw + 1.0) * half, w: c.z, width, face: 0 }
     }
 
     /// A point (relative to the light, radius `r`) in the screen space of the face it lies
     /// in, or `None` at the light (within `near`) or when not finite.
     #[inline]
     fn project(&self, d: Vec3, r: f32) -> Option<Screen> {
-        let face = dominant_face(d);
-        let c = clip_coords(face, d);
-        (c.is_finite() && c.z >= self.near).then(|| Screen { face: face as u32, ..self.to_screen(c, r) })
+        let face = self.view.face(d);
+        let c = self.view.clip(face, d);
+        // A fitted frustum holds all the hair; anything else is clipped as it crosses.
+        let inside = c.x.abs() <= c.z && c.y.abs() <= c.z;
+        (c.is_finite() && c.z >= self.near && inside).then(|| Screen { face: face as u32, ..self.to_screen(c, r) })
     }
 
     /// Calls `emit(face, a, b)` for the part of the segment from `a` to `b` (relative to
@@ -107,8 +237,8 @@ impl Raster {
         if !(a.is_finite() && b.is_finite()) {
             return;
         }
-        for face in 0..FACE_COUNT {
-            let (ca, cb) = (clip_coords(face, a), clip_coords(face, b));
+        for face in 0..self.view.faces() {
+            let (ca, cb) = (self.view.clip(face, a), self.view.clip(face, b));
             if let Some((t0, t1)) = clip_segment(ca, cb, self.near) {
                 let qa = if t0 > 0.0 { ca.lerp(cb, t0) } else { ca };
                 let qb = if t1 < 1.0 { ca.lerp(cb, t1) } else { cb };
@@ -591,7 +721,8 @@ impl LightMaps {
         let res = options.resolution as usize;
         let layers = options.layers as usize;
         let near = near_depth(light);
-        let raster = Raster { res, near };
+        let view = View::fit(hair, light, options.resolution, options.filter, near);
+        let raster = Raster { res, near, view };
         // The hair's depth extent from this light sets the layers' scale.
         let (lo, hi) = hair
             .points
@@ -680,31 +811,36 @@ impl LightMaps {
             let opacity: Vec<f32> = c.into_iter().map(f32::from_bits).collect();
             FaceMaps { depth: if opacity.is_empty() { Vec::new() } else { d }, opacity }
         });
-        LightMaps { light, near, bounds, faces }
+        LightMaps { light, near, view, bounds, faces }
     }
 
     /// Optical depth in front of `delta` behind the first hair, for a texel (or a
-    /// filtered mix of texels) whose layers up to each one hold `cum`.
+    /// filtered mix of texels) whose layers up to each one hold `cum`, less `own` of the
+    /// layer `delta` falls in (the point's own strand, spread over that layer).
     #[inline]
-    fn optical_depth(&self, cum: &[f32], delta: f32) -> f32 {
+    fn optical_depth(&self, cum: &[f32], delta: f32, own: f32) -> f32 {
         let layers = cum.len();
         if delta <= 0.0 {
             return 0.0;
         }
         let b = &self.bounds;
         if delta >= b[layers] {
-            return cum[layers - 1];
+            let before = if layers == 1 { 0.0 } else { cum[layers - 2] };
+            return before + (cum[layers - 1] - before - own).max(0.0);
         }
         let k = layer_of(b, delta);
         let before = if k == 0 { 0.0 } else { cum[k - 1] };
         let f = ((delta - b[k]) / (b[k + 1] - b[k])).clamp(0.0, 1.0);
-        before + f * (cum[k] - before)
+        before + f * (cum[k] - before - own).max(0.0)
     }
 
-    fn visibility(&self, point: Vec3, options: &DeepOpacityOptions) -> f32 {
+    /// The visibility of `point`; for a point on a strand of `radius` (0 for anything
+    /// else), `own` is the share of the strand's projected diameter in texels that its
+    /// own coverage adds to the filtered maps at its centre line ([`self_overlap`]).
+    fn visibility(&self, point: Vec3, radius: f32, own: f32, options: &DeepOpacityOptions) -> f32 {
         let d = point - self.light;
-        let face_index = dominant_face(d);
-        let c = clip_coords(face_index, d);
+        let face_index = self.view.face(d);
+        let c = self.view.clip(face_index, d);
         if !(c.is_finite() && c.z > self.near) {
             return 1.0;
         }
@@ -770,7 +906,14 @@ impl LightMaps {
             *c /= total;
         }
         let d0 = depth / with_depth;
-        let tau = self.optical_depth(cum, c.z - d0 * (1.0 + options.depth_bias));
+        // The strand's own samples lie at its own depth, in the layer the point falls in,
+        // where the linear profile spreads them over the layer's thickness: a point would
+        // be shadowed by part of its own fibre, the more so the finer the maps. The shading
+        // model already has the fibre's own shadow, so its expected share of the filtered
+        // coverage (its projected diameter in texels, times the filter's overlap with its
+        // own splat) is left out of that layer.
+        let own = options.absorption * own * (radius * iw * 2.0 * half * self.view.zoom()).min(MAX_WIDTH_TEXELS);
+        let tau = self.optical_depth(cum, c.z - d0 * (1.0 + options.depth_bias), own);
         (-tau).exp().clamp(0.0, 1.0)
     }
 }
@@ -779,6 +922,8 @@ impl LightMaps {
 pub struct DeepOpacityMaps {
     lights: Vec<LightMaps>,
     options: DeepOpacityOptions,
+    /// [`self_overlap`] of the options' filter.
+    own: f32,
     segments: usize,
     build_seconds: f64,
 }
@@ -822,6 +967,7 @@ impl DeepOpacityMaps {
         let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair)).collect();
         Ok(DeepOpacityMaps {
             lights: maps,
+            own: self_overlap(options.filter),
             options,
             segments: hair.segment_count(),
             build_seconds: start.elapsed().as_secs_f64(),
@@ -857,15 +1003,46 @@ impl DeepOpacityMaps {
     /// world-to-clip matrix. Panics if `light` or `face` is out of range.
     pub fn face(&self, light: usize, face: usize) -> (&FaceMaps, Mat4) {
         let l = &self.lights[light];
-        (&l.faces[face], view_projection(face, l.light, l.near))
+        (&l.faces[face], l.view.view_projection(face, l.light, l.near))
     }
 }
 
 impl ShadowProvider for DeepOpacityMaps {
     /// See the crate docs; a light index out of range is lit.
     fn visibility(&self, light: usize, point: Vec3) -> f32 {
-        self.lights.get(light).map_or(1.0, |l| l.visibility(point, &self.options))
+        self.lights.get(light).map_or(1.0, |l| l.visibility(point, 0.0, 0.0, &self.options))
     }
+    /// As [`ShadowProvider::visibility`], less the strand's own expected coverage.
+    fn strand_visibility(&self, light: usize, point: Vec3, radius: f32) -> f32 {
+        let radius = if radius.is_finite() { radius.max(0.0) } else { 0.0 };
+        self.lights.get(light).map_or(1.0, |l| l.visibility(point, radius, self.own, &self.options))
+    }
+}
+
+/// What a straight strand's own bilinear splats add to the lookup's tent filter of radius
+/// `r` at its centre line, per texel of its projected diameter: across the strand the
+/// splats give each texel column `hat(u)` of it (`u` the column centre's offset from the
+/// line, in texels), and the lookup weighs the columns by `tent_r(u)`, so the share is
+/// `Σ tent_r(u) hat(u) / Σ tent_r(u)`, averaged here over where the line falls in its
+/// texel. Along the strand both filters sum to the same constant, which cancels. (For a
+/// strand at an angle to the grid the share differs a little; this is its mean.)
+pub(crate) fn self_overlap(r: f32) -> f32 {
+    const STEPS: usize = 64;
+    let mut sum = 0.0f64;
+    for s in 0..STEPS {
+        let f = (s as f64 + 0.5) / STEPS as f64;
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        let reach = r.ceil() as i64 + 1;
+        for i in -reach..=reach {
+            let u = i as f64 + 0.5 - f;
+            let tent = (1.0 - u.abs() / f64::from(r)).max(0.0);
+            let hat = (1.0 - u.abs()).max(0.0);
+            num += tent * hat;
+            den += tent;
+        }
+        sum += if den > 0.0 { num / den } else { 0.0 };
+    }
+    (sum / STEPS as f64) as f32
 }
 
 #[cfg(test)]
@@ -888,7 +1065,7 @@ mod tests {
     fn bilinear_samples_deposit_a_strands_coverage_whatever_its_angle() {
         // A strand of width 0.25 texels across the map at several angles deposits
         // length × width in total.
-        let raster = Raster { res: 64, near: 1e-4 };
+        let raster = Raster { res: 64, near: 1e-4, view: View::Cube };
         for angle in [0.0f32, 0.1, 0.4, 0.785, 1.2] {
             let (c, s) = (angle.cos(), angle.sin());
             let (a, b) = (Vec3::new(-0.5 * c, -0.5 * s, 1.0), Vec3::new(0.5 * c, 0.5 * s, 1.0));

@@ -237,3 +237,61 @@ fn the_plugin_registers_the_factory_and_bad_parameters_are_clear_errors() {
             .unwrap_err();
     assert!(e.to_string().contains("strand 0"), "{e}");
 }
+
+/// A light outside the hair's bounds gets one frustum fitted around the hair (face 0,
+/// the other five empty): every strand point projects inside it and the hair fills a
+/// good part of its texels, where a cube face, 90° wide, would spend most of them on
+/// nothing. A light among the hair keeps the six faces.
+#[test]
+fn a_light_outside_the_hair_gets_one_frustum_fitted_around_it() {
+    let lock = curves(&stepped_lock(), RADIUS);
+    let options = DeepOpacityOptions { resolution: 128, ..DeepOpacityOptions::default() };
+    let maps = DeepOpacityMaps::build(&[light(LIGHT)], &[(lock.clone(), Mat4::IDENTITY)], options).unwrap();
+    let (face, m) = maps.face(0, 0);
+    for other in 1..FACE_COUNT {
+        assert!(maps.face(0, other).0.depth.is_empty(), "face {other} has maps");
+    }
+    for &(p, _) in &lock.points {
+        let c = m * p.extend(1.0);
+        assert!(c.x.abs() <= c.w && c.y.abs() <= c.w, "{p} projects to {c}, outside the fitted frustum");
+    }
+    let covered = face.depth.iter().filter(|d| d.is_finite()).count() as f32 / face.depth.len() as f32;
+    assert!(covered > 0.2, "the lock covers {covered} of the fitted frustum's texels");
+    // The lock seen from the middle of its bottom sheet's level: the light is inside the
+    // hair's bounds, so every side is a cube face.
+    let inside =
+        DeepOpacityMaps::build(&[light(Vec3::new(0.5, LOCK_Y - 0.07, 0.0))], &[(lock, Mat4::IDENTITY)], options)
+            .unwrap();
+    let drawn = (0..FACE_COUNT).filter(|&f| !inside.face(0, f).0.depth.is_empty()).count();
+    assert!(drawn >= 4, "a light among the hair draws {drawn} faces");
+}
+
+/// A strand under a sheet of hair: its `strand_visibility` leaves its own coverage out,
+/// so it gets what the point would get with the strand taken away (the sheet's shadow
+/// alone), while the plain `visibility` of the same point (for a surface there) also
+/// counts the strand's own coverage spread over the layer it lies in.
+#[test]
+fn a_strand_is_not_shadowed_by_its_own_coverage() {
+    // Layers thick enough that the strand's samples and the point looked up share one.
+    let options =
+        DeepOpacityOptions { resolution: 1024, absorption: 2.5, layer_thickness: 0.2, ..DeepOpacityOptions::default() };
+    let sheet: Vec<Vec<Vec3>> = stepped_lock().into_iter().filter(|s| s[0].y == LOCK_Y).collect();
+    // Deeper than the depth bias (0.0015 of the distance, 0.015) behind the sheet.
+    let y = LOCK_Y - 0.03;
+    let x = 1.5 + 0.5 * SPACING;
+    let lower: Vec<Vec3> = (0..=8).map(|i| Vec3::new(x, y, -1.5 + 3.0 * i as f32 / 8.0)).collect();
+    let mut with = sheet.clone();
+    with.push(lower);
+    let both = DeepOpacityMaps::build(&[light(LIGHT)], &[(curves(&with, RADIUS), Mat4::IDENTITY)], options).unwrap();
+    let alone = DeepOpacityMaps::build(&[light(LIGHT)], &[(curves(&sheet, RADIUS), Mat4::IDENTITY)], options).unwrap();
+    let (mut own, mut plain, mut without) = (0.0, 0.0, 0.0);
+    for i in 0..40 {
+        let p = Vec3::new(x, y, -1.0 + 2.0 * i as f32 / 40.0);
+        own += both.strand_visibility(0, p, RADIUS) / 40.0;
+        plain += both.visibility(0, p) / 40.0;
+        without += alone.visibility(0, p) / 40.0;
+    }
+    assert!(without < 0.9, "the sheet lets {without} through to the strand under it");
+    assert!((own - without).abs() <= 0.05 * without, "the strand's own visibility {own}, {without} without it");
+    assert!(plain < own - 0.03, "the plain lookup {plain} leaves out nothing of the strand's own {own}");
+}

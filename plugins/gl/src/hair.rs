@@ -10,6 +10,7 @@
 
 use std::time::Instant;
 
+use grsh_engine::budget;
 use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::occlusion::DepthBlocks;
 use grsh_engine::{Camera, Image, Result, MAX_GPU_LIGHTS, MAX_GPU_MATERIALS};
@@ -28,6 +29,21 @@ fn validate(strands: &HairStrands) -> Result<()> {
 
 /// Whether point `p` starts a segment (is followed by another point of its strand), as a
 /// per-point table.
+/// Per point, 1 where it is its strand's first point, 2 where its last (3 for both).
+fn strand_ends(strands: &HairStrands) -> Vec<u32> {
+    let mut ends = vec![0u32; strands.points.len()];
+    for i in 0..strands.strand_count() {
+        let r = strands.strand_range(i);
+        if let (Some(first), Some(last)) = (ends.get_mut(r.start), r.end.checked_sub(1)) {
+            *first |= 1;
+            if let Some(e) = ends.get_mut(last) {
+                *e |= 2;
+            }
+        }
+    }
+    ends
+}
+
 fn segment_starts(strands: &HairStrands) -> Vec<bool> {
     let mut starts = vec![false; strands.points.len()];
     for i in 0..strands.strand_count() {
@@ -126,6 +142,7 @@ layout(std430, binding = 1) readonly buffer Colours { vec4 col[]; };
 layout(std430, binding = 2) readonly buffer Radii { float rad[]; };
 layout(std430, binding = 3) readonly buffer Order { uint seg[]; };
 layout(std430, binding = 9) readonly buffer Quarters { float quarters[]; };
+layout(std430, binding = 10) readonly buffer Ends { uint ends[]; };
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
 uniform float pixels_per_unit;
@@ -182,7 +199,29 @@ void main() {
     vec2 nrm = vec2(-dir.y, dir.x);
     float width = 2.0 * rad[i] * pixels_per_unit / me.w;
     float extent = 0.5 * max(width, 1.0) + 0.5;
-    gl_Position = me + vec4(nrm * (side * extent) * 2.0 / viewport * me.w, 0.0, 0.0);
+    // Where the strand goes on past this end, the corner lies on the bisector of the two
+    // segments' normals (a mitre), as far out as keeps it `extent` from this segment's
+    // centre line: the next segment's ribbon computes the same corner (the same point's
+    // width), so the two meet edge to edge. Square ends would leave a wedge uncovered on
+    // the outside of every bend, which shows once strands are a few pixels wide (a grid
+    // of holes along rows of joints in a supersampled frame). `ends` marks a strand's
+    // first point (1) and last (2); bends sharper than 120° keep the square end.
+    vec2 offset = nrm;
+    bool goes_on = (ends[i] & (end == 1u ? 2u : 1u)) == 0u;
+    if (goes_on) {
+        vec4 c = clip_from_world * vec4(P(end == 1u ? i + 1u : i - 1u), 1.0);
+        if (c.w > 1e-6) {
+            vec2 d2 = end == 1u ? (c.xy / c.w - b.xy / b.w) * viewport : (a.xy / a.w - c.xy / c.w) * viewport;
+            float l2 = length(d2);
+            vec2 m = nrm + (l2 > 1e-6 ? vec2(-d2.y, d2.x) / l2 : nrm);
+            float ml = length(m);
+            float cosine = ml > 1e-3 ? dot(m / ml, nrm) : 0.0;
+            if (cosine > 0.5) {
+                offset = m / ml / cosine;
+            }
+        }
+    }
+    gl_Position = me + vec4(offset * (side * extent) * 2.0 / viewport * me.w, 0.0, 0.0);
     v_across = side * extent;
     v_half = 0.5 * width;
     v_hsign = across_sign(P(i0), P(i0 + 1u), rad[i], b, nrm);
@@ -386,13 +425,40 @@ void main() {
 const BACKGROUND_FS: &str = r#"#version 450 core
 layout(binding = 0) uniform sampler2D colour_tex;
 layout(binding = 1) uniform sampler2D depth_tex;
+uniform int scale;
 out vec4 frag;
+ivec2 size;
+// The window depth of image pixel `g` (GL rows, bottom up), clamped to the image.
+float depth_at(ivec2 g) {
+    g = clamp(g, ivec2(0), size - 1);
+    return texelFetch(depth_tex, ivec2(g.x, size.y - 1 - g.y), 0).r;
+}
 void main() {
-    ivec2 size = textureSize(colour_tex, 0);
-    ivec2 p = ivec2(gl_FragCoord.xy);
-    p.y = size.y - 1 - p.y;
-    frag = vec4(texelFetch(colour_tex, p, 0).rgb, 1.0);
-    gl_FragDepth = texelFetch(depth_tex, p, 0).r;
+    size = textureSize(colour_tex, 0);
+    // A supersampled framebuffer is `scale` times the image on a side: each of its pixels
+    // takes the colour of the image pixel it lies in.
+    ivec2 p = ivec2(gl_FragCoord.xy) / scale;
+    frag = vec4(texelFetch(colour_tex, ivec2(p.x, size.y - 1 - p.y), 0).rgb, 1.0);
+    float d = depth_at(p);
+    if (scale > 1) {
+        // Its depth is interpolated between the four image pixels around it where they
+        // lie on one smooth surface (within 3 % of each other; 0 is nothing drawn):
+        // with the pixel's one depth a strand lying on a sloping surface would be hidden
+        // in the same part of every pixel, a grid of holes at the image's pixel pitch.
+        vec2 s = gl_FragCoord.xy / float(scale) - 0.5;
+        ivec2 b = ivec2(floor(s));
+        vec2 f = s - vec2(b);
+        float d00 = depth_at(b);
+        float d10 = depth_at(b + ivec2(1, 0));
+        float d01 = depth_at(b + ivec2(0, 1));
+        float d11 = depth_at(b + ivec2(1, 1));
+        float lo = min(min(d00, d10), min(d01, d11));
+        float hi = max(max(d00, d10), max(d01, d11));
+        if (lo > 0.0 && hi <= lo * 1.03) {
+            d = mix(mix(d00, d10, f.x), mix(d01, d11, f.x), f.y);
+        }
+    }
+    gl_FragDepth = d;
 }
 "#;
 
@@ -545,6 +611,8 @@ const SHADE_LIST: usize = 8;
 /// The GPU fibre model's colour per quarter of each fibre's width over its averaged
 /// colour (four RGB ratios a point).
 const SHADED_BINS: usize = 9;
+/// Per point, whether it starts (1) or ends (2) its strand: where ribbons join.
+const ENDS: usize = 10;
 
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
@@ -587,7 +655,7 @@ impl<'c> RibbonDrawer<'c> {
             program,
             lines: [lines(false)?, lines(true)?],
             fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
-            buffers: Buffers::new(ctx, 10)?,
+            buffers: Buffers::new(ctx, 11)?,
             max_line_width: range[1],
         })
     }
@@ -665,7 +733,10 @@ impl<'c> RibbonDrawer<'c> {
         self.upload(COLOURS, &strands.colours);
         self.upload(RADII, &strands.radii);
         match how {
-            WidthDrawing::Ribbons => self.upload(ORDER, order),
+            WidthDrawing::Ribbons => {
+                self.upload(ORDER, order);
+                self.upload(ENDS, &strand_ends(strands));
+            }
             WidthDrawing::Lines(_) => {
                 let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
                 // SAFETY: as in `upload`; the index buffer is bound to the VAO when drawn. An
@@ -917,13 +988,15 @@ impl<'c> BackgroundLoader<'c> {
         self.ctx.check_error("uploading the background image")
     }
 
-    /// Draws the uploaded background over the whole bound framebuffer, colour and depth.
-    fn draw(&self) -> Result<()> {
+    /// Draws the uploaded background over the whole bound framebuffer, colour and depth,
+    /// each of its pixels `scale` × `scale` framebuffer pixels.
+    fn draw(&self, scale: u32) -> Result<()> {
         self.ctx.make_current()?;
         // SAFETY: the context is current; program, VAO and textures are alive.
         unsafe {
             common_state();
             gl::UseProgram(self.program.id);
+            gl::Uniform1i(self.program.uniform("scale"), scale.max(1) as i32);
             gl::ActiveTexture(gl::TEXTURE0);
             gl::BindTexture(gl::TEXTURE_2D, self.colour.id);
             gl::ActiveTexture(gl::TEXTURE1);
@@ -1080,6 +1153,47 @@ pub struct HairPass<'c> {
     /// default). The
     /// image is the same either way; off, for checking that, every segment is drawn.
     pub cull_hidden: bool,
+    /// Draw the strands `supersample` × `supersample` times finer than the image and
+    /// average each pixel's block (1, the default, draws at the image's size). Coverage
+    /// blending counts two strands side by side in a pixel as if one lay over the other;
+    /// at the finer size each covers its own sub-pixels, so a pixel gets what a box
+    /// filter over the true picture gives. At most [`MAX_SUPERSAMPLE`], and less where the
+    /// GL's size limit or the memory budget needs it.
+    pub supersample: u32,
+}
+
+/// The largest [`HairPass::supersample`] used: 16 samples per pixel.
+pub const MAX_SUPERSAMPLE: u32 = 4;
+
+/// Bytes a supersampled pixel costs while it is read back and averaged: the half-float
+/// colour and float depth read back, the window depths, and the engine image's colour
+/// and depth.
+const SUPERSAMPLED_PIXEL_BYTES: f64 = 16.0 + 4.0 + 4.0 + 12.0 + 4.0;
+
+/// The mean of each `k` × `k` block of `big`'s colour, and its nearest depth.
+fn downsample(big: &Image, k: u32) -> Result<Image> {
+    let (w, h) = (big.width / k, big.height / k);
+    let mut out = Image::try_new(w, h)?;
+    let inv = 1.0 / (k * k) as f32;
+    out.colour.par_chunks_mut(w as usize).zip(out.depth.par_chunks_mut(w as usize)).enumerate().for_each(
+        |(y, (colour, depth))| {
+            for x in 0..w as usize {
+                let mut c = grsh_engine::glam::Vec3::ZERO;
+                let mut d = f32::INFINITY;
+                for j in 0..k {
+                    let row = (y as u32 * k + j) * big.width;
+                    for i in 0..k {
+                        let at = (row + x as u32 * k + i) as usize;
+                        c += big.colour[at];
+                        d = d.min(big.depth[at]);
+                    }
+                }
+                colour[x] = c * inv;
+                depth[x] = d;
+            }
+        },
+    );
+    Ok(out)
 }
 
 impl std::fmt::Debug for HairPass<'_> {
@@ -1104,6 +1218,7 @@ impl<'c> HairPass<'c> {
             blend: true,
             near: DEFAULT_NEAR,
             cull_hidden: true,
+            supersample: 1,
         })
     }
 
@@ -1126,11 +1241,21 @@ impl<'c> HairPass<'c> {
         // Strands shaded on the GPU are radiance: their framebuffer keeps it in linear half
         // floats, which keeps the dark levels (see `Framebuffer::with_encoding`).
         let float = input.strands.gpu.is_some();
-        if !matches!(&self.framebuffer, Some(f) if f.width() == w && f.height() == h && f.float() == float) {
-            self.framebuffer = None;
-            self.framebuffer = Some(Framebuffer::with_encoding(self.ctx, w, h, float)?);
+        // The supersampled size: as fine as asked, within the GL's limit and the budget.
+        let mut k = self.supersample.clamp(1, MAX_SUPERSAMPLE);
+        let fits = |k: u32| {
+            let bytes = f64::from(w) * f64::from(h) * f64::from(k * k) * SUPERSAMPLED_PIXEL_BYTES;
+            self.ctx.check_size(w * k, h * k).is_ok() && budget::check("", bytes, "").is_ok()
+        };
+        while k > 1 && !fits(k) {
+            k -= 1;
         }
-        let projection = Projection::new(&input.camera, w, h, self.near);
+        let (fw, fh) = (w * k, h * k);
+        if !matches!(&self.framebuffer, Some(f) if f.width() == fw && f.height() == fh && f.float() == float) {
+            self.framebuffer = None;
+            self.framebuffer = Some(Framebuffer::with_encoding(self.ctx, fw, fh, float)?);
+        }
+        let projection = Projection::new(&input.camera, fw, fh, self.near);
         let clip_from_world = projection.clip_from_world();
         let strands = input.strands;
         let mut timings = HairTimings::default();
@@ -1138,10 +1263,12 @@ impl<'c> HairPass<'c> {
         // The background first: its depth decides which segments are worth sorting.
         let t = Instant::now();
         if let Some(bg) = input.background {
-            self.background.upload(bg, &projection)?;
+            // Its depths are converted along its own pixels' rays.
+            self.background.upload(bg, &Projection::new(&input.camera, w, h, self.near))?;
         }
         let ribbons = !strands.radii.is_empty();
-        let how = if ribbons { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
+        // Supersampled strands are several pixels wide: ribbons, whose joints meet.
+        let how = if ribbons && k == 1 { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
         timings.upload_seconds = t.elapsed().as_secs_f64();
 
         // Sort, leaving out what the background hides.
@@ -1178,7 +1305,7 @@ impl<'c> HairPass<'c> {
         let fb = self.framebuffer.as_ref().expect("made above");
         fb.clear([0.0, 0.0, 0.0, 1.0])?;
         if input.background.is_some() {
-            self.background.draw()?;
+            self.background.draw(k)?;
         }
         let blend = if self.blend { Blend::Alpha } else { Blend::Opaque };
         if ribbons {
@@ -1204,6 +1331,7 @@ impl<'c> HairPass<'c> {
         // Read back.
         let t = Instant::now();
         let image = fb.read_image(&input.camera, self.near)?;
+        let image = if k > 1 { downsample(&image, k)? } else { image };
         timings.readback_seconds = t.elapsed().as_secs_f64();
         Ok(HairOutput { image, timings })
     }

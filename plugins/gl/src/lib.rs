@@ -28,8 +28,13 @@
 //! [`preview::background`]).
 //!
 //! # Parameters
-//! - [`HairPass::blend`] (default `true`) and [`HairPass::near`] (the near plane,
-//!   default [`projection::DEFAULT_NEAR`]).
+//! - [`HairPass::blend`] (default `true`), [`HairPass::near`] (the near plane,
+//!   default [`projection::DEFAULT_NEAR`]) and [`HairPass::supersample`] (default 1; the
+//!   compositor sets it to the side of the largest square grid within the frame's
+//!   `samples`, at most 4): the strands are drawn that many times finer on each side, as
+//!   ribbons with mitred joints, over the background (its colour per pixel, its depth
+//!   interpolated across smooth surfaces) and each block averaged, so that strands side
+//!   by side in a pixel cover it once rather than blending as if they overlapped.
 //! - The preview renderer has none: it takes the job's camera, size, ambient light and
 //!   lights; one sample per pixel, no shadows.
 //!
@@ -110,6 +115,8 @@ impl StrandCompositor for GlCompositor {
         let context_seconds = started.elapsed().as_secs_f64();
         let mut pass = HairPass::new(ctx)?;
         pass.blend = job.blend;
+        // The largest square grid within the frame's samples, as the ray tracer's.
+        pass.supersample = (f64::from(job.samples.max(1)).sqrt().floor() as u32).max(1);
         let out = pass.render(&HairInput {
             camera: job.camera,
             width: job.background.width,

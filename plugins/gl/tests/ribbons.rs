@@ -251,3 +251,52 @@ fn a_fibre_lit_from_above_is_brighter_on_its_upper_half() {
     assert!(lower > 0.0, "the lower half is lit too (TT, TRT): {lower}");
     assert!(upper > 1.3 * lower, "upper half {upper}, lower half {lower}");
 }
+
+/// Two horizontal strands, each half a pixel wide, lying side by side inside one row of
+/// pixels (edge to edge, no overlap), as white over black: the row is covered once.
+/// Coverage blending at one sample counts the two halves as overlapping (1 − ½·½ = ¾);
+/// supersampled, each covers its own sub-pixels, and the row gets the strands' whole area,
+/// what a box filter over the true picture gives. With the background loaded the
+/// supersampled frame still shows it unchanged where no strand lies.
+#[test]
+fn supersampling_counts_strands_side_by_side_in_a_pixel_once() {
+    let ctx = common::context();
+    let pair = |y: f32| {
+        let mut s = strand(0.5, (-40.0, y - 0.25), (40.0, y - 0.25), true);
+        let other = strand(0.5, (-40.0, y + 0.25), (40.0, y + 0.25), true);
+        s.push_strand_uniform(&other.points, [1.0, 1.0, 1.0, 1.0]);
+        s.radii.extend_from_slice(&other.radii);
+        s
+    };
+    // The row through the image centre (H is odd: its centre is a pixel's centre).
+    let strands = pair(0.0);
+    let grey = {
+        let mut img = grsh_engine::Image::try_new(W, H).unwrap();
+        img.colour.fill(Vec3::splat(0.2));
+        img
+    };
+    let mut sums = Vec::new();
+    for k in [1u32, 2, 4] {
+        let mut pass = HairPass::new(&ctx).unwrap();
+        pass.supersample = k;
+        let input =
+            HairInput { camera: common::camera(FOV), width: W, height: H, strands: &strands, background: Some(&grey) };
+        let out = pass.render(&input).unwrap();
+        let cols = columns(&out);
+        // Over the grey background (51/255, exact in 8 bits) the row is grey + (1 − grey)
+        // × coverage.
+        let coverage: Vec<f32> = cols.iter().map(|&(sum, _)| (sum - 0.2 * H as f32) / 0.8).collect();
+        let mean = coverage.iter().sum::<f32>() / coverage.len() as f32;
+        for (x, c) in coverage.iter().enumerate() {
+            assert!((c - mean).abs() < 0.05, "supersample {k}: column {x} covers {c}, the row's mean {mean}");
+        }
+        // Far from the strands the background is untouched.
+        assert!((out.image.pixel(W / 2, 2).x - 0.2).abs() < 1.5 / 255.0, "supersample {k}: background changed");
+        sums.push(mean);
+    }
+    // Two and four sub-rows per row both split the row where the strands meet.
+    assert!((sums[0] - 0.75).abs() < 0.06, "one sample: the pair covers {} of the row, not about 3/4", sums[0]);
+    for (k, s) in [(2, sums[1]), (4, sums[2])] {
+        assert!((s - 1.0).abs() < 0.06, "supersample {k}: the pair covers {s} of the row, not about 1");
+    }
+}

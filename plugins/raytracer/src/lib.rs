@@ -23,7 +23,7 @@ use std::sync::Arc;
 use grsh_engine::camera::RayGenerator;
 use grsh_engine::glam::{Mat3, Vec3};
 use grsh_engine::lighting::hair_colour;
-use grsh_engine::pipeline::{strand_lights, strand_ray_offset, StrandLighting};
+use grsh_engine::pipeline::{strand_lights, StrandLighting};
 use grsh_engine::{
     CurveSet, EngineError, Geometry, Hit, Image, LightSample, Material, Plugin, Ray, Registry, RenderContext,
     RenderJob, RenderOutput, RenderStats, Renderer, Result, SceneGeometry, StrandPoint, StrandShader, TraceableScene,
@@ -198,7 +198,6 @@ impl Shading<'_> {
             material: inst.set_material,
         };
         let scale = inst.world_from_object.determinant().abs().cbrt();
-        let offset = strand_ray_offset(p, radius * scale);
         let shadows = self.job.options.shadows;
         let lighting = StrandLighting {
             lights: self.job.lights,
@@ -207,7 +206,7 @@ impl Shading<'_> {
             providers: self.ctx.shadow_providers,
             min_transmittance: self.ctx.strand_shader.min_transmittance(),
         };
-        let mut lights = strand_lights(lighting, p, offset, shadow_rays);
+        let mut lights = strand_lights(lighting, p, radius * scale, shadow_rays);
         self.ctx.strand_shader.shade(&point, self.job.ambient, &mut lights)
     }
 }
