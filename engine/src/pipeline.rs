@@ -500,6 +500,17 @@ fn render_whole_frame(
     if let Some((compositor, compositor_params)) = &plan.compositor {
         let parts = split_hair(req.scene)?;
         if !parts.hair.is_empty() {
+            // The compositor may read the background a pixel beyond the window (gl-hair
+            // interpolates a supersampled pixel's depth between the image pixels around
+            // it), so the renderer draws that margin too, and a tile's pixels are those
+            // of the whole frame; the frame is cropped to the window afterwards.
+            let grown = |w: PixelRect| {
+                let (x, y) = (w.x.saturating_sub(1), w.y.saturating_sub(1));
+                let x1 = w.x.saturating_add(w.width).saturating_add(1).min(req.width);
+                let y1 = w.y.saturating_add(w.height).saturating_add(1).min(req.height);
+                PixelRect { x, y, width: x1 - x, height: y1 - y }
+            };
+            let job = RenderJob { window: job.window.map(grown), ..job };
             return composited(plan, &job, &parts, compositor.as_ref(), compositor_params, progress);
         }
     }
