@@ -179,8 +179,8 @@ fn interactive_metrics(name: &str, shader: &str) -> reference::Metrics {
     let stage = |s: &Option<String>| ParamValue::Text(s.clone().unwrap());
     // 16 samples per pixel, as a final render asks for them (`--samples 16`): gl-hair
     // draws the strands 4 × 4 times finer and averages, so that two fibres side by side in a pixel each cover their own part of
-    // it (coverage blending at one sample counts them as overlapping: swatch 0.280 against
-    // 0.233 with 16). Mitsuba's references have 1024.
+    // it (coverage blending at one sample counts them as overlapping: swatch 0.283 against
+    // 0.236 with 16). Mitsuba's references have 1024.
     let settings = grsh_engine::FrameSettings::new()
         .with("samples", ParamValue::Count(16))
         .with("renderer", ParamValue::Text("raytracer-environment".into()))
@@ -262,7 +262,7 @@ fn fibre_is_closer_than_seed(name: &str, bound: f64) -> reference::Metrics {
     metrics
 }
 
-/// The bound, 0.25 (measured 0.051; seed 4.7).
+/// The bound, 0.25 (measured 0.052, 0.060 at one sample; seed 4.7).
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
@@ -272,7 +272,7 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
     fibre_is_closer_than_seed("ball", 0.25);
 }
 
-/// The bound, 0.25, and the colour (measured 0.233; seed 35). The history:
+/// The bound, 0.25, and the colour (measured 0.236; seed 35). The history:
 /// 0.81 before the longitudinal lobes were Gaussians in θ_i + θ_o, the TRT lobe had its
 /// azimuthal width and the hair framebuffer was sRGB; 0.379 before each pixel saw its own
 /// part of a fibre's width (`seen_part` in gl-hair); 0.314 before d'Eon's lobes replaced
@@ -282,7 +282,7 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
 /// changes: a deep opacity frustum fitted to the hair (about four times the texels of a
 /// cube face on the lock), a strand's own coverage left out of its lookup (so finer maps
 /// do not darken it) with `depth_bias` 0.0015, and the strands supersampled at these 16
-/// samples: 0.233.
+/// samples: 0.236.
 #[test]
 #[cfg_attr(
     not(has_hair_pbr),
@@ -290,8 +290,8 @@ fn interactive_ball_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_se
 )]
 fn interactive_swatch_is_within_a_quarter_of_mitsuba_and_closer_with_fibre_than_seed() {
     let m = fibre_is_closer_than_seed("swatch", 0.25);
-    // The colour: 0.077, 0.009, 0.051 in R, G, B (0.148, 0.024, 0.056 before the
-    // forward-scattered light), 0.019 pooled.
+    // The colour: 0.079, 0.014, 0.045 in R, G, B (0.148, 0.024, 0.056 before the
+    // forward-scattered light), 0.023 pooled.
     assert!(m.rel_bias[..3].iter().all(|&b| b < 0.1), "swatch: rel_bias {:?}", m.rel_bias);
     assert!(m.rel_bias[3] < 0.03, "swatch: rel_bias {:?}", m.rel_bias);
 }
