@@ -2,6 +2,7 @@
 //! points up in them.
 
 use std::fmt;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -639,7 +640,7 @@ impl Blocks {
 /// One chunk's segments, clipped to each face they cross, by face and band: as their
 /// samples where they have few, drawn once for both passes and read in order, or as the
 /// parts themselves.
-struct Bins {
+struct Bins<'p> {
     /// Face-major, `bands` a face: the samples in each band's rows.
     samples: Vec<Blocks>,
     /// Face-major, `bands` a face: the parts binned as parts whose samples may reach each
@@ -653,12 +654,20 @@ struct Bins {
     bands: usize,
     /// `log2` of the rows in a band.
     shift: u32,
-    /// Samples this chunk may still record.
+    /// Samples this chunk may still record before it takes more from `pool`.
     room: usize,
+    /// What all chunks of the light may still record together (entries of
+    /// [`MAX_RECORDED_BYTES`]): chunks take from it as they need, [`POOL_GRANT`] at a
+    /// time, since one chunk's strands (those nearest the light) may need far more than
+    /// an equal share while others need little.
+    pool: &'p AtomicUsize,
 }
 
-impl Bins {
-    fn new(bands: usize, rows: usize, room: usize) -> Bins {
+/// Entries a chunk takes from the shared pool at a time.
+const POOL_GRANT: usize = 1 << 16;
+
+impl<'p> Bins<'p> {
+    fn new(bands: usize, rows: usize, pool: &'p AtomicUsize) -> Bins<'p> {
         Bins {
             samples: (0..FACE_COUNT * bands).map(|_| Blocks::default()).collect(),
             parts: vec![Vec::new(); FACE_COUNT * bands],
@@ -666,8 +675,22 @@ impl Bins {
             reached: [false; FACE_COUNT],
             bands,
             shift: rows.trailing_zeros(),
-            room,
+            room: 0,
+            pool,
         }
+    }
+
+    /// Whether `entries` more fit in this chunk's room, taking more from the pool where
+    /// they do not.
+    #[inline]
+    fn has_room(&mut self, entries: usize) -> bool {
+        if entries <= self.room {
+            return true;
+        }
+        let want = POOL_GRANT.max(entries - self.room);
+        let got = self.pool.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |left| Some(left - left.min(want)));
+        self.room += want.min(got.unwrap_or(0));
+        entries <= self.room
     }
 
     /// A segment's part in face `face`.
@@ -676,11 +699,17 @@ impl Bins {
         self.reached[face] = true;
         let res = raster.res;
         let count = raster.sample_count(part.0, part.1);
-        if count <= MAX_RECORDED_SAMPLES && 2 * count <= self.room {
-            self.room -= 2 * count;
+        // A sample is recorded once, or twice where its splat's rows lie in two bands:
+        // the part goes in when twice its count fits, and takes only what it used, so
+        // that the room is spent on samples rather than on the worst case. Charging the
+        // worst case, from equal shares per chunk, filled the face demo's second light's
+        // bins at half their bytes, and the rest of its segments (3.9 million samples)
+        // were walked again in both passes: its maps took 305–345 ms, now 255–270.
+        if count <= MAX_RECORDED_SAMPLES && self.has_room(2 * count) {
             let first = face * self.bands;
             let shift = self.shift;
             let samples = &mut self.samples;
+            let room = &mut self.room;
             raster.samples(part.0, part.1, |x, y, mass, w| {
                 // The sample goes to the band of its texel and, where its splat's other
                 // row lies in the next or the previous band, to that band too.
@@ -692,12 +721,14 @@ impl Bins {
                 let s = Sample::with_centre(cy as usize * res + cx as usize, x, y, mass, w);
                 let centre = (cy as usize) >> shift;
                 samples[first + centre].push(s);
+                *room -= 1;
                 let y0 = s.corner().1;
                 for row in [y0, y0 + 1] {
                     if (0..res as i64).contains(&row) {
                         let band = (row as usize) >> shift;
                         if band != centre {
                             samples[first + band].push(s);
+                            *room -= 1;
                         }
                     }
                 }
@@ -718,6 +749,13 @@ impl Bins {
 
 impl LightMaps {
     fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands) -> LightMaps {
+        LightMaps::render_recording(light, options, hair, MAX_RECORDED_BYTES / std::mem::size_of::<Sample>())
+    }
+
+    /// [`LightMaps::render`] with room for `recorded` samples in the bins; the maps are
+    /// the same whatever it is (it decides only which samples are drawn once for both
+    /// passes and which are worked out again in each).
+    fn render_recording(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands, recorded: usize) -> LightMaps {
         let res = options.resolution as usize;
         let layers = options.layers as usize;
         let near = near_depth(light);
@@ -752,12 +790,12 @@ impl LightMaps {
         let bands = res.div_ceil(rows);
         // 0. Which segments reach which band, clipped to the faces they cross.
         let chunks = bin_chunks(hair);
-        let room = MAX_RECORDED_BYTES / std::mem::size_of::<Sample>() / chunks;
+        let pool = AtomicUsize::new(recorded);
         let bins: Vec<Bins> = hair
             .strands
             .par_chunks(hair.strands.len().div_ceil(chunks).max(1))
             .map(|chunk| {
-                let mut bins = Bins::new(bands, rows, room);
+                let mut bins = Bins::new(bands, rows, &pool);
                 for strand in chunk {
                     let at = |i: usize| {
                         let p = hair.points[i];
@@ -1077,6 +1115,50 @@ mod tests {
             });
             let expected = 32.0 * 0.25;
             assert!((total - expected).abs() < 1e-3 * expected, "angle {angle}: {total} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn the_maps_are_the_same_whether_the_bins_record_every_sample_some_or_none() {
+        // Strands of 8 to 40 texels a segment around a ball, lit from outside (one fitted
+        // frustum) and from inside the hair (the cube): with room for every sample, for
+        // some (the chunks race for the pool) or for none, every texel holds the same
+        // bits, on one thread and on three.
+        let mut c = CurveSet::default();
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        for _ in 0..600 {
+            let d = Vec3::new(next(), next(), next()).normalize_or(Vec3::Y);
+            let bend = Vec3::new(next(), next(), next()) * 0.3;
+            c.strand_starts.push(c.points.len() as u32);
+            c.strand_colours.push([1.0; 4]);
+            for k in 0..12 {
+                let t = k as f32 / 11.0;
+                c.points.push((d * (1.0 + 0.6 * t) + bend * t * t, 0.003));
+            }
+        }
+        let hair = WorldStrands::new(&[(Arc::new(c), Mat4::IDENTITY)], "test").unwrap();
+        let options = DeepOpacityOptions { resolution: 96, ..DeepOpacityOptions::default() };
+        for light in [Vec3::new(0.4, 6.0, 0.8), Vec3::new(0.1, 0.2, -0.3)] {
+            let render = |threads: usize, room: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| LightMaps::render_recording(light, &options, &hair, room))
+            };
+            let full = render(1, usize::MAX / 4);
+            let bits = |m: &LightMaps| {
+                m.faces
+                    .iter()
+                    .map(|f| f.depth.iter().chain(&f.opacity).map(|x| x.to_bits()).collect::<Vec<_>>())
+                    .collect::<Vec<_>>()
+            };
+            let drawn: usize = full.faces.iter().map(|f| f.opacity.iter().filter(|&&o| o > 0.0).count()).sum();
+            assert!(drawn > 500, "light {light}: only {drawn} texel layers drawn");
+            for (threads, room) in [(1, 0), (3, 0), (1, 2000), (3, 2000), (3, 40_000), (3, usize::MAX / 4)] {
+                assert!(bits(&render(threads, room)) == bits(&full), "light {light}: {threads} threads, room {room}");
+            }
         }
     }
 }

@@ -13,9 +13,10 @@ layout(std430, binding = 6) writeonly buffer Shaded { vec4 shaded[]; };
 // The points to shade (those of the segments drawn), `point_count` of them.
 layout(std430, binding = 8) readonly buffer List { uint shade_list[]; };
 // Per point, its colour in each quarter of the fibre's width (see `across_weights`) over
-// its averaged colour, three floats a quarter: `quarters[12 i + 3 k + channel]` for h in
+// its averaged colour, packed (`pack_quarter`): `quarters[i][k]` for h in
 // [-1 + k/2, -1/2 + k/2].
-layout(std430, binding = 9) writeonly buffer Quarters { float quarters[]; };
+layout(std430, binding = 9) writeonly buffer Quarters { uvec4 quarters[]; };
+QUARTER_PACKING
 uniform uint point_count;
 uniform vec3 eye;
 uniform vec3 ambient;
@@ -300,10 +301,9 @@ void main() {
     }
     float alpha = sigma_alpha[i].a;
     shaded[i] = vec4(c, alpha);
+    uint packs[4];
     for (int j = 0; j < 4; j++) {
-        vec3 ratio = mix(vec3(1.0), q[j] / max(c, vec3(1e-30)), greaterThan(c, vec3(1e-30)));
-        for (int ch = 0; ch < 3; ch++) {
-            quarters[12u * i + uint(3 * j + ch)] = ratio[ch];
-        }
+        packs[j] = pack_quarter(mix(vec3(1.0), q[j] / max(c, vec3(1e-30)), greaterThan(c, vec3(1e-30))));
     }
+    quarters[i] = uvec4(packs[0], packs[1], packs[2], packs[3]);
 }

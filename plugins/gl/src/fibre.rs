@@ -13,6 +13,20 @@ use grsh_engine::{LightSample, PixelMeaning, StrandPoint, StrandShader};
 /// The GLSL of the per-point shading pass.
 pub(crate) const FIBRE_CS: &str = include_str!("fibre.glsl");
 
+/// How the compute pass hands the draw its colour in each quarter of the fibre's width:
+/// one `uint` a quarter, each channel's ratio to the averaged colour in 10 bits, 1/256
+/// apart (ratios lie in [0, 4], the quarters averaging to the colour; 1 is exact). Three
+/// floats a quarter made the wide lines carry twelve flat values a segment: packed, the
+/// face demo's draw on llvmpipe takes about a fifth less time, and its shading pass
+/// writes a third of the bytes.
+pub(crate) const QUARTER_PACKING: &str = r#"uint pack_quarter(vec3 ratio) {
+    uvec3 q = uvec3(round(clamp(ratio, vec3(0.0), vec3(1023.0 / 256.0)) * 256.0));
+    return q.r | (q.g << 10) | (q.b << 20);
+}
+vec3 unpack_quarter(uint q) {
+    return vec3(uvec3(q, q >> 10, q >> 20) & uvec3(1023u)) * (1.0 / 256.0);
+}"#;
+
 /// The model's name, as shader and compositor agree on it.
 pub const FIBRE_MODEL: &str = "fibre";
 

@@ -141,7 +141,7 @@ layout(std430, binding = 0) readonly buffer Points { float pos[]; };
 layout(std430, binding = 1) readonly buffer Colours { vec4 col[]; };
 layout(std430, binding = 2) readonly buffer Radii { float rad[]; };
 layout(std430, binding = 3) readonly buffer Order { uint seg[]; };
-layout(std430, binding = 9) readonly buffer Quarters { float quarters[]; };
+layout(std430, binding = 9) readonly buffer Quarters { uvec4 quarters[]; };
 layout(std430, binding = 10) readonly buffer Ends { uint ends[]; };
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
@@ -149,10 +149,7 @@ uniform float pixels_per_unit;
 uniform float opaque;
 uniform vec3 eye;
 out vec4 v_colour;
-flat out vec3 v_q0;
-flat out vec3 v_q1;
-flat out vec3 v_q2;
-flat out vec3 v_q3;
+flat out uvec4 v_q;
 noperspective out float v_across;
 noperspective out float v_half;
 flat out float v_hsign;
@@ -173,17 +170,11 @@ void main() {
     v_colour = vec4(col[i].rgb, mix(col[i].a, 1.0, opaque));
     // The segment's first point's quarters at all six corners, so that both triangles
     // get the same flat values.
-    vec3 q[4] = vec3[4](vec3(1.0), vec3(1.0), vec3(1.0), vec3(1.0));
 #if QUARTERS
-    for (uint k = 0u; k < 4u; k++) {
-        uint at = 12u * i0 + 3u * k;
-        q[k] = vec3(quarters[at], quarters[at + 1u], quarters[at + 2u]);
-    }
+    v_q = quarters[i0];
+#else
+    v_q = uvec4(0u);
 #endif
-    v_q0 = q[0];
-    v_q1 = q[1];
-    v_q2 = q[2];
-    v_q3 = q[3];
     v_across = 0.0;
     v_half = 0.0;
     v_hsign = 1.0;
@@ -234,10 +225,7 @@ void main() {
 /// what covers less than half a pixel would lose every strand thinner than that.
 const RIBBON_FS: &str = r#"#version 450 core
 in vec4 v_colour;
-flat in vec3 v_q0;
-flat in vec3 v_q1;
-flat in vec3 v_q2;
-flat in vec3 v_q3;
+flat in uvec4 v_q;
 noperspective in float v_across;
 noperspective in float v_half;
 flat in float v_hsign;
@@ -250,7 +238,7 @@ void main() {
         discard;
     }
 #if QUARTERS
-    vec3 rgb = v_colour.rgb * seen_part(v_across, v_half, v_hsign, v_q0, v_q1, v_q2, v_q3);
+    vec3 rgb = v_colour.rgb * seen_part(v_across, v_half, v_hsign, v_q);
 #else
     vec3 rgb = v_colour.rgb;
 #endif
@@ -277,21 +265,15 @@ layout(location = 1) in vec3 position;
 layout(location = 2) in vec4 colour;
 layout(location = 3) in float radius;
 // The GPU fibre model's colour in each quarter of the fibre's width over its averaged
-// colour (`colour`); 1 for other colours.
-layout(location = 4) in vec3 quarter0;
-layout(location = 5) in vec3 quarter1;
-layout(location = 6) in vec3 quarter2;
-layout(location = 7) in vec3 quarter3;
+// colour (`colour`), packed (see `unpack_quarter`); unused for other colours.
+layout(location = 4) in uvec4 quarters;
 uniform mat4 clip_from_world;
 uniform vec2 viewport;
 uniform float pixels_per_unit;
 uniform float opaque;
 uniform vec3 eye;
 out vec4 v_colour;
-flat out vec3 v_q0;
-flat out vec3 v_q1;
-flat out vec3 v_q2;
-flat out vec3 v_q3;
+flat out uvec4 v_q;
 noperspective out float v_half;
 flat out vec2 v_origin;
 flat out vec2 v_normal;
@@ -302,10 +284,11 @@ void main() {
     vec4 b = clip_from_world * vec4(position, 1.0);
     gl_Position = b;
     v_colour = vec4(colour.rgb, mix(colour.a, 1.0, opaque));
-    v_q0 = quarter0;
-    v_q1 = quarter1;
-    v_q2 = quarter2;
-    v_q3 = quarter3;
+#if QUARTERS
+    v_q = quarters;
+#else
+    v_q = uvec4(0u);
+#endif
     float width = b.w > 1e-6 ? 2.0 * radius * pixels_per_unit / b.w : 0.0;
     v_half = 0.5 * width;
     // The previous point behind the eye: its direction from the part in front.
@@ -325,10 +308,7 @@ void main() {
 
 const AA_LINE_FS: &str = r#"#version 450 core
 in vec4 v_colour;
-flat in vec3 v_q0;
-flat in vec3 v_q1;
-flat in vec3 v_q2;
-flat in vec3 v_q3;
+flat in uvec4 v_q;
 noperspective in float v_half;
 flat in vec2 v_origin;
 flat in vec2 v_normal;
@@ -346,7 +326,7 @@ void main() {
         discard;
     }
 #if QUARTERS
-    vec3 rgb = v_colour.rgb * seen_part(across, half_width, v_hsign, v_q0, v_q1, v_q2, v_q3);
+    vec3 rgb = v_colour.rgb * seen_part(across, half_width, v_hsign, v_q);
 #else
     vec3 rgb = v_colour.rgb;
 #endif
@@ -370,7 +350,8 @@ const MAX_AA_LINE_WIDTH: f32 = 8.0;
 /// (`tests/pbr_reference.rs`) the box is closer per pixel (rel_mae 0.315 against 0.330
 /// with the quarters of `seen_part`, 0.370 against 0.378 without). Zero beyond
 /// `half_width + 0.5`.
-const COVERAGE: &str = r#"float covered(float d, float half_width) {
+const COVERAGE: &str = r#"QUARTER_PACKING
+float covered(float d, float half_width) {
     return clamp(min(d + half_width, 0.5) - max(d - half_width, -0.5), 0.0, 1.0);
 }
 // The colour of the part of the fibre the pixel covers, over the fibre's averaged colour:
@@ -378,8 +359,13 @@ const COVERAGE: &str = r#"float covered(float d, float half_width) {
 // the fibre, `sign` saying which way h grows on screen) between its box's edges, and the
 // fibre's colour is given per quarter of h (`c0` at h in [-1, -1/2] ... `c3` at
 // [1/2, 1]), each weighed by how much of it the pixel sees. A pixel that sees the whole
-// fibre gets the quarters' mean, 1.
-vec3 seen_part(float d, float half_width, float sign, vec3 c0, vec3 c1, vec3 c2, vec3 c3) {
+// fibre gets the quarters' mean, 1. The quarters come packed, one `uint` each (see
+// `unpack_quarter`).
+vec3 seen_part(float d, float half_width, float sign, uvec4 q) {
+    vec3 c0 = unpack_quarter(q.x);
+    vec3 c1 = unpack_quarter(q.y);
+    vec3 c2 = unpack_quarter(q.z);
+    vec3 c3 = unpack_quarter(q.w);
     float inv = 1.0 / max(half_width, 1e-6);
     float a = clamp((d - 0.5) * inv, -1.0, 1.0) * sign;
     float b = clamp((d + 0.5) * inv, -1.0, 1.0) * sign;
@@ -643,7 +629,10 @@ impl<'c> RibbonDrawer<'c> {
         let mut range = [1.0f32; 2];
         let variant = |src: &str, quarters: bool| {
             let define = format!("#version 450 core\n#define QUARTERS {}\n", u8::from(quarters));
-            src.replace("HSIGN", HSIGN).replace("COVERAGE", COVERAGE).replacen("#version 450 core\n", &define, 1)
+            src.replace("HSIGN", HSIGN)
+                .replace("COVERAGE", COVERAGE)
+                .replace("QUARTER_PACKING", crate::fibre::QUARTER_PACKING)
+                .replacen("#version 450 core\n", &define, 1)
         };
         let ribbons = |q| Program::new(ctx, "hair ribbon", &variant(RIBBON_VS, q), &variant(RIBBON_FS, q));
         let lines = |q| Program::new(ctx, "hair wide line", &variant(AA_LINE_VS, q), &variant(AA_LINE_FS, q));
@@ -654,7 +643,11 @@ impl<'c> RibbonDrawer<'c> {
             ctx,
             program,
             lines: [lines(false)?, lines(true)?],
-            fibre: Program::compute(ctx, "fibre shading", crate::fibre::FIBRE_CS)?,
+            fibre: Program::compute(
+                ctx,
+                "fibre shading",
+                &crate::fibre::FIBRE_CS.replace("QUARTER_PACKING", crate::fibre::QUARTER_PACKING),
+            )?,
             buffers: Buffers::new(ctx, 11)?,
             max_line_width: range[1],
         })
@@ -799,7 +792,7 @@ impl<'c> RibbonDrawer<'c> {
             gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED as u32, self.buffers.buffers[SHADED]);
             gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED_BINS]);
-            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (48 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
+            gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED_BINS as u32, self.buffers.buffers[SHADED_BINS]);
             gl::UseProgram(p.id);
             gl::Uniform1ui(p.uniform("point_count"), list.len() as u32);
@@ -859,20 +852,14 @@ impl<'c> RibbonDrawer<'c> {
             gl::VertexAttribPointer(2, 4, gl::FLOAT, gl::FALSE, 16, std::ptr::null());
             gl::BindBuffer(gl::ARRAY_BUFFER, b[RADII]);
             gl::VertexAttribPointer(3, 1, gl::FLOAT, gl::FALSE, 4, std::ptr::null());
-            // Shaded colours vary across the fibre by four ratios a point; other colours
-            // are the same across it (the attributes' constant 1).
+            // Shaded colours vary across the fibre by four ratios a point, packed in a
+            // `uvec4`; other colours are the same across it (that program reads none).
             if shaded {
                 gl::BindBuffer(gl::ARRAY_BUFFER, b[SHADED_BINS]);
-                for k in 0..4u32 {
-                    gl::VertexAttribPointer(4 + k, 3, gl::FLOAT, gl::FALSE, 48, (12 * k as usize) as *const _);
-                }
-            } else {
-                for k in 0..4u32 {
-                    gl::VertexAttrib3f(4 + k, 1.0, 1.0, 1.0);
-                }
+                gl::VertexAttribIPointer(4, 4, gl::UNSIGNED_INT, 16, std::ptr::null());
             }
             gl::BindBuffer(gl::ARRAY_BUFFER, 0);
-            let attributes = if shaded { 8 } else { 4 };
+            let attributes = if shaded { 5 } else { 4 };
             for a in 0..attributes {
                 gl::EnableVertexAttribArray(a);
             }
