@@ -301,16 +301,10 @@ impl Raster {
         let steps = ceil(len).clamp(1, 4 * self.res);
         let inv = 1.0 / steps as f32;
         let step = len * inv;
-        if a.width <= 0.99 && b.width <= 0.99 {
-            // Thinner than a texel all along (the width is linear between the ends, and
-            // the margin below 1 covers its rounding): one sample across, as below.
-            for i in 0..steps {
-                let t = (i as f32 + 0.5) * inv;
-                let width = (a.width + t * (b.width - a.width)).min(MAX_WIDTH_TEXELS);
-                sample(xa + t * dx, ya + t * dy, step * width, a.w + t * (b.w - a.w));
-            }
-            return;
-        }
+        // One call of `sample` in all, so that the closure (the bins' recording, the
+        // passes' drawing) is inlined here; strands thinner than a texel take the same
+        // loop with one sample across (a loop of their own kept the closure a function
+        // called per sample, for no time measurably saved).
         let (nx, ny) = (-dy / len, dx / len);
         for i in 0..steps {
             let t = (i as f32 + 0.5) * inv;
