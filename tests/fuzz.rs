@@ -96,3 +96,34 @@ fn an_unknown_target_lists_the_targets() {
         "{stderr}"
     );
 }
+
+#[test]
+fn targets_run_side_by_side_under_one_header_and_an_abort_in_one_still_fails_the_run() {
+    let dir = scratch("jobs");
+    let out = Command::new(FUZZ)
+        .args(["--seconds", "1", "--jobs", "2", "obj", "mitsuba"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(stdout.lines().filter(|l| l.starts_with("target")).count(), 1, "{stdout}");
+    for name in ["obj ", "mitsuba "] {
+        assert_eq!(stdout.lines().filter(|l| l.starts_with(name)).count(), 1, "{name}in {stdout}");
+    }
+
+    // One process aborts and the other finds a panic: the run fails, says which process
+    // ended how, and both inputs are saved.
+    let out = Command::new(FUZZ)
+        .args(["--seconds", "20", "--jobs", "2", "self-test-abort", "self-test-panic"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {stderr}");
+    assert!(stderr.contains("the process fuzzing self-test-abort ended with"), "stderr: {stderr}");
+    assert!(stderr.contains("the process fuzzing self-test-panic ended with"), "stderr: {stderr}");
+    assert!(dir.join("fuzz/crashes/self-test-abort-aborted.txt").is_file(), "stderr: {stderr}");
+    assert!(saved(&dir).iter().any(|p| p.to_string_lossy().contains("self-test-panic")), "{:?}", saved(&dir));
+    let _ = std::fs::remove_dir_all(&dir);
+}

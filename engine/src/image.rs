@@ -78,11 +78,13 @@ impl Image {
     /// pool, and a conversion split over the pool waited behind the render's work, which
     /// froze the window for a whole pass (tests/face_path_ui.rs caught it).
     pub fn to_rgb8(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(self.colour.len() * 3);
-        for c in &self.colour {
-            for v in c.to_array() {
-                out.push(to_u8(v));
-            }
+        // Written into a slice sized up front rather than pushed: the loop then has no
+        // capacity checks and vectorises (3.4 -> 1 ms for the face demo's 760 x 565 frame).
+        let mut out = vec![0u8; self.colour.len() * 3];
+        for (o, c) in out.chunks_exact_mut(3).zip(&self.colour) {
+            o[0] = to_u8(c.x);
+            o[1] = to_u8(c.y);
+            o[2] = to_u8(c.z);
         }
         out
     }
@@ -92,15 +94,21 @@ impl Image {
     /// With [`WriteOptions::default`] this is [`Image::to_rgb8`].
     pub fn to_rgb8_with(&self, options: &WriteOptions) -> Vec<u8> {
         let gain = exposure_gain(options.exposure);
-        let mut out = Vec::with_capacity(self.colour.len() * 3);
-        for c in &self.colour {
-            for v in c.to_array() {
-                let v = if gain == 1.0 { v } else { v * gain };
-                out.push(match options.transfer {
-                    Transfer::Linear => to_u8(v),
-                    Transfer::Srgb => to_u8(srgb_oetf(v)),
-                });
+        if gain == 1.0 && options.transfer == Transfer::Linear {
+            return self.to_rgb8();
+        }
+        let mut out = vec![0u8; self.colour.len() * 3];
+        let code = |v: f32| {
+            let v = v * gain;
+            match options.transfer {
+                Transfer::Linear => to_u8(v),
+                Transfer::Srgb => srgb_u8(v),
             }
+        };
+        for (o, c) in out.chunks_exact_mut(3).zip(&self.colour) {
+            o[0] = code(c.x);
+            o[1] = code(c.y);
+            o[2] = code(c.z);
         }
         out
     }
@@ -289,6 +297,48 @@ pub fn srgb_oetf(v: f32) -> f32 {
     }
 }
 
+/// `to_u8(srgb_oetf(v))`, exactly, without a `powf`: the smallest value of each 8-bit
+/// code is found once (the function only rises with `v`), and a value's code is the number
+/// of those it reaches, found in eight comparisons. A path-traced frame shown in a window
+/// is converted at every pass, on the UI thread: 760 x 565 pixels took about 20 ms with a
+/// `powf` per channel.
+#[inline]
+pub fn srgb_u8(v: f32) -> u8 {
+    let t = srgb_thresholds();
+    // NaN fails every comparison and so gets 0, as `to_u8` gives it.
+    let mut k = 0usize;
+    for step in [128, 64, 32, 16, 8, 4, 2, 1] {
+        if v >= t[k + step] {
+            k += step;
+        }
+    }
+    k as u8
+}
+
+/// `t[k]` is the smallest `v` with `to_u8(srgb_oetf(v)) >= k` (`t[0]` is unused).
+fn srgb_thresholds() -> &'static [f32; 256] {
+    static T: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        let code = |bits: u32| to_u8(srgb_oetf(f32::from_bits(bits)));
+        let mut t = [f32::NEG_INFINITY; 256];
+        for (k, slot) in t.iter_mut().enumerate().skip(1) {
+            // Non-negative floats order as their bit patterns do: bisect those in [0, 1],
+            // where code(0) = 0 < k <= 255 = code(1).
+            let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
+            while hi - lo > 1 {
+                let mid = lo + (hi - lo) / 2;
+                if u32::from(code(mid)) >= k as u32 {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            *slot = f32::from_bits(hi);
+        }
+        t
+    })
+}
+
 /// Converts a linear channel value to 8 bits, clamping to [0, 1]; NaN becomes 0.
 #[inline]
 pub fn to_u8(v: f32) -> u8 {
@@ -302,6 +352,37 @@ pub fn to_u8(v: f32) -> u8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn srgb_codes_from_the_thresholds_are_those_of_the_formula() {
+        let exact = |v: f32| to_u8(srgb_oetf(v));
+        let t = srgb_thresholds();
+        // Around each code's first value, ulp by ulp, where a wrong threshold would show.
+        for &first in &t[1..] {
+            let b = i64::from(first.to_bits());
+            for d in -64..=64 {
+                let v = f32::from_bits((b + d).clamp(0, i64::from(u32::MAX)) as u32);
+                assert_eq!(srgb_u8(v), exact(v), "v = {v:e} ({:#x})", v.to_bits());
+            }
+        }
+        // A sweep of [0, 1] in bit-pattern steps, and values outside it.
+        for bits in (0..=1.0f32.to_bits()).step_by(251) {
+            let v = f32::from_bits(bits);
+            assert_eq!(srgb_u8(v), exact(v), "v = {v:e}");
+        }
+        for v in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, -1e-30, -1.0, 1.0, 1.5, 1e30] {
+            assert_eq!(srgb_u8(v), exact(v), "v = {v}");
+        }
+        // And through the image: gain, transfer and channel order.
+        let mut img = Image::try_new(2, 1).unwrap();
+        img.colour = vec![Vec3::new(0.2, 0.5, 0.9), Vec3::new(-1.0, 0.003, 4.0)];
+        let opts = WriteOptions { transfer: Transfer::Srgb, exposure: -1.0, ..Default::default() };
+        let want: Vec<u8> = img.colour.iter().flat_map(|c| c.to_array()).map(|v| exact(v * 0.5)).collect();
+        assert_eq!(img.to_rgb8_with(&opts), want);
+        let linear: Vec<u8> = img.colour.iter().flat_map(|c| c.to_array()).map(to_u8).collect();
+        assert_eq!(img.to_rgb8(), linear);
+        assert_eq!(img.to_rgb8_with(&WriteOptions::default()), linear);
+    }
 
     #[test]
     fn too_large_is_an_error_not_an_abort() {

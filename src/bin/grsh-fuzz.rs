@@ -71,6 +71,14 @@ struct Cli {
     /// Prints every new class of outcome (an error message with its numbers masked).
     #[arg(long)]
     verbose: bool,
+    /// Targets fuzzed at once, each group in a process of its own (so an abort in one
+    /// leaves the others running and its own input saved). Each target's mutations depend
+    /// on the seed and its name alone, so this changes the wall time, not what is run.
+    #[arg(short, long, default_value_t = 1)]
+    jobs: usize,
+    /// Leaves out the table's header (the rows of a child run under `--jobs`).
+    #[arg(long, hide = true)]
+    no_header: bool,
 }
 
 /// What one run of an input gave.
@@ -882,6 +890,82 @@ fn fuzz(cli: &Cli, target: &Target, rng: &mut Rng) -> Result<Report, String> {
     Ok(report)
 }
 
+fn print_header() {
+    println!("{:<11} {:>9} {:>9} {:>10} {:>8} {:>8}", "target", "execs", "execs/s", "classes", "corpus", "findings");
+}
+
+/// FNV-1a of a target's name: what its random stream is seeded with, besides `--seed`.
+fn name_hash(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// Runs the targets in `cli.jobs` child processes of this program, the targets dealt out
+/// in turn, and prints their rows under one header once all have finished. Fails when any
+/// child does (a finding, an error, or a child killed by an abort, whose input its
+/// handler saved).
+fn fuzz_in_processes(cli: &Cli, chosen: &[&Target]) -> ExitCode {
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("grsh-fuzz: error: cannot find this program to run its targets in parallel: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let groups = cli.jobs.min(chosen.len());
+    let mut children = Vec::new();
+    for g in 0..groups {
+        let names: Vec<&str> = chosen.iter().skip(g).step_by(groups).map(|t| t.name).collect();
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(&names)
+            .arg("--seconds")
+            .arg(cli.seconds.to_string())
+            .arg("--seed")
+            .arg(cli.seed.to_string())
+            .arg("--corpus")
+            .arg(&cli.corpus)
+            .arg("--crashes")
+            .arg(&cli.crashes)
+            .arg("--no-header")
+            .stdout(std::process::Stdio::piped());
+        if cli.keep_going {
+            cmd.arg("--keep-going");
+        }
+        if cli.verbose {
+            cmd.arg("--verbose");
+        }
+        match cmd.spawn() {
+            Ok(child) => children.push((names.join(", "), child)),
+            Err(e) => {
+                eprintln!("grsh-fuzz: error: cannot start a fuzzing process for {}: {e}", names.join(", "));
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    print_header();
+    let mut failed = false;
+    for (names, child) in children {
+        match child.wait_with_output() {
+            Ok(out) => {
+                print!("{}", String::from_utf8_lossy(&out.stdout));
+                if !out.status.success() {
+                    eprintln!("grsh-fuzz: the process fuzzing {names} ended with {}", out.status);
+                    failed = true;
+                }
+            }
+            Err(e) => {
+                eprintln!("grsh-fuzz: error: waiting for the process fuzzing {names}: {e}");
+                failed = true;
+            }
+        }
+    }
+    if failed {
+        eprintln!("grsh-fuzz: findings are in {}", cli.crashes.display());
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
 fn main() -> ExitCode {
     let mut cli = Cli::parse();
     // The Lua target works in its own folder: make the folders named here absolute first.
@@ -942,10 +1026,17 @@ fn main() -> ExitCode {
             }
         };
     }
-    let mut rng = Rng(cli.seed);
+    if cli.jobs > 1 && chosen.len() > 1 {
+        return fuzz_in_processes(&cli, &chosen);
+    }
     let mut failed = false;
-    println!("{:<11} {:>9} {:>9} {:>10} {:>8} {:>8}", "target", "execs", "execs/s", "classes", "corpus", "findings");
+    if !cli.no_header {
+        print_header();
+    }
     for target in chosen {
+        // A stream of its own per target, so that the inputs a target runs do not depend
+        // on which targets ran before it or beside it.
+        let mut rng = Rng(cli.seed ^ name_hash(target.name));
         match fuzz(&cli, target, &mut rng) {
             Ok(r) => {
                 println!(
