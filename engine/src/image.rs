@@ -79,7 +79,7 @@ impl Image {
     /// froze the window for a whole pass (tests/face_path_ui.rs caught it).
     pub fn to_rgb8(&self) -> Vec<u8> {
         // Written into a slice sized up front rather than pushed: the loop then has no
-        // capacity checks and vectorises (3.4 -> 1 ms for the face demo's 760 x 565 frame).
+        // capacity checks (`grsh bench face`: 2.7-3.8 -> 1.8-2.1 ms for a 760 x 565 frame).
         let mut out = vec![0u8; self.colour.len() * 3];
         for (o, c) in out.chunks_exact_mut(3).zip(&self.colour) {
             o[0] = to_u8(c.x);
@@ -297,46 +297,60 @@ pub fn srgb_oetf(v: f32) -> f32 {
     }
 }
 
-/// `to_u8(srgb_oetf(v))`, exactly, without a `powf`: the smallest value of each 8-bit
-/// code is found once (the function only rises with `v`), and a value's code is the number
-/// of those it reaches, found in eight comparisons. A path-traced frame shown in a window
-/// is converted at every pass, on the UI thread: 760 x 565 pixels took about 20 ms with a
-/// `powf` per channel.
+/// `to_u8(srgb_oetf(v))`, exactly, without a `powf`. The function only rises with `v`,
+/// so each 8-bit code has a first value (`Srgb8::first`). Values in [0, 1] are bucketed by
+/// their top 16 bits: two codes' first values lie at least 1.5·10⁵ ulps apart and a bucket
+/// is 2¹⁶ ulps wide, so a bucket holds at most one, and a value's code is its bucket's
+/// starting code, plus one where it reaches the next code's first value. A path-traced
+/// frame shown in a window is converted at every pass, on the UI thread: at 760 x 565 a
+/// `powf` per channel took 23 ms, this 7 ms.
 #[inline]
 pub fn srgb_u8(v: f32) -> u8 {
-    let t = srgb_thresholds();
-    // NaN fails every comparison and so gets 0, as `to_u8` gives it.
-    let mut k = 0usize;
-    for step in [128, 64, 32, 16, 8, 4, 2, 1] {
-        if v >= t[k + step] {
-            k += step;
-        }
+    // NaN, zero and below take 0, as `to_u8` gives them.
+    if v.is_nan() || v <= 0.0 {
+        return 0;
     }
-    k as u8
+    if v >= 1.0 {
+        return 255;
+    }
+    let table = Srgb8::get();
+    let k = table.bucket[(v.to_bits() >> 16) as usize];
+    k + u8::from(v >= table.first[usize::from(k) + 1])
 }
 
-/// `t[k]` is the smallest `v` with `to_u8(srgb_oetf(v)) >= k` (`t[0]` is unused).
-fn srgb_thresholds() -> &'static [f32; 256] {
-    static T: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
-    T.get_or_init(|| {
-        let code = |bits: u32| to_u8(srgb_oetf(f32::from_bits(bits)));
-        let mut t = [f32::NEG_INFINITY; 256];
-        for (k, slot) in t.iter_mut().enumerate().skip(1) {
-            // Non-negative floats order as their bit patterns do: bisect those in [0, 1],
-            // where code(0) = 0 < k <= 255 = code(1).
-            let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
-            while hi - lo > 1 {
-                let mid = lo + (hi - lo) / 2;
-                if u32::from(code(mid)) >= k as u32 {
-                    hi = mid;
-                } else {
-                    lo = mid;
+/// The tables of [`srgb_u8`].
+struct Srgb8 {
+    /// `first[k]`: the smallest `v` with `to_u8(srgb_oetf(v)) >= k` (`first[0]` unused,
+    /// `first[256]` infinite).
+    first: [f32; 257],
+    /// The code of the first value of each bucket of values in [0, 1): `v.to_bits() >> 16`.
+    bucket: Vec<u8>,
+}
+
+impl Srgb8 {
+    fn get() -> &'static Srgb8 {
+        static TABLES: std::sync::OnceLock<Srgb8> = std::sync::OnceLock::new();
+        TABLES.get_or_init(|| {
+            let code = |bits: u32| to_u8(srgb_oetf(f32::from_bits(bits)));
+            let mut first = [f32::INFINITY; 257];
+            for (k, slot) in first.iter_mut().enumerate().take(256).skip(1) {
+                // Non-negative floats order as their bit patterns do: bisect those in
+                // [0, 1], where code(0) = 0 < k <= 255 = code(1).
+                let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
+                while hi - lo > 1 {
+                    let mid = lo + (hi - lo) / 2;
+                    if usize::from(code(mid)) >= k {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
                 }
+                *slot = f32::from_bits(hi);
             }
-            *slot = f32::from_bits(hi);
-        }
-        t
-    })
+            let bucket = (0..=(1.0f32.to_bits() >> 16)).map(|b| code(b << 16)).collect();
+            Srgb8 { first, bucket }
+        })
+    }
 }
 
 /// Converts a linear channel value to 8 bits, clamping to [0, 1]; NaN becomes 0.
@@ -356,15 +370,24 @@ mod tests {
     #[test]
     fn srgb_codes_from_the_thresholds_are_those_of_the_formula() {
         let exact = |v: f32| to_u8(srgb_oetf(v));
-        let t = srgb_thresholds();
-        // Around each code's first value, ulp by ulp, where a wrong threshold would show.
-        for &first in &t[1..] {
+        let t = &Srgb8::get().first;
+        // Around each code's first value, ulp by ulp, where a wrong threshold would show,
+        // and at each bucket's edges.
+        for &first in &t[1..256] {
             let b = i64::from(first.to_bits());
             for d in -64..=64 {
                 let v = f32::from_bits((b + d).clamp(0, i64::from(u32::MAX)) as u32);
                 assert_eq!(srgb_u8(v), exact(v), "v = {v:e} ({:#x})", v.to_bits());
             }
         }
+        for b in 0..=(1.0f32.to_bits() >> 16) {
+            for d in [0, 1, 0xffff] {
+                let v = f32::from_bits((b << 16) + d);
+                assert_eq!(srgb_u8(v), exact(v), "v = {v:e} ({:#x})", v.to_bits());
+            }
+        }
+        // The gaps between codes' first values are at least a bucket wide.
+        assert!(t[1..256].windows(2).all(|w| w[1].to_bits() - w[0].to_bits() > 1 << 16));
         // A sweep of [0, 1] in bit-pattern steps, and values outside it.
         for bits in (0..=1.0f32.to_bits()).step_by(251) {
             let v = f32::from_bits(bits);
