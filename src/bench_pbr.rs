@@ -124,6 +124,19 @@ fn mitsuba_command(python: &Path) -> Command {
 
 /// Whether Mitsuba's LLVM variant runs, or why not.
 fn mitsuba_status(python: &Path) -> Result<(), String> {
+    mitsuba_installed(python)?;
+    if std::env::var_os("DRJIT_LIBLLVM_PATH").is_none() && !Path::new(LIBLLVM).is_file() {
+        // Dr.Jit then takes whatever older libLLVM the system has: with Debian 12's LLVM 15
+        // the variant starts, then aborts in code generation at the first render.
+        return Err(format!(
+            "its llvm_ad_rgb variant needs libLLVM 19, and {LIBLLVM} is missing (Debian: apt-get install libllvm19; or set DRJIT_LIBLLVM_PATH)"
+        ));
+    }
+    Ok(())
+}
+
+/// Whether the cache's Python has a Mitsuba whose LLVM variant loads, or why not.
+fn mitsuba_installed(python: &Path) -> Result<(), String> {
     if !python.exists() {
         return Err(format!(
             "not installed ({} is missing; `grsh bench pbr --install-mitsuba` makes it)",
@@ -345,7 +358,7 @@ pub fn run(registry: Arc<Registry>, opts: PbrOptions) -> Result<(), String> {
 
 fn run_in(opts: &PbrOptions, scratch: &Path) -> Result<(), String> {
     let python = mitsuba_python();
-    if opts.install_mitsuba && mitsuba_status(&python).is_err() {
+    if opts.install_mitsuba && mitsuba_installed(&python).is_err() {
         install_mitsuba(&python)?;
     }
     let mitsuba = mitsuba_status(&python);
