@@ -890,6 +890,16 @@ fn fuzz(cli: &Cli, target: &Target, rng: &mut Rng) -> Result<Report, String> {
     Ok(report)
 }
 
+/// The run's exit status, pointing at the findings when there are any.
+fn finish(failed: bool, cli: &Cli) -> ExitCode {
+    if failed {
+        eprintln!("grsh-fuzz: findings are in {}", cli.crashes.display());
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
 fn print_header() {
     println!("{:<11} {:>9} {:>9} {:>10} {:>8} {:>8}", "target", "execs", "execs/s", "classes", "corpus", "findings");
 }
@@ -958,12 +968,7 @@ fn fuzz_in_processes(cli: &Cli, chosen: &[&Target]) -> ExitCode {
             }
         }
     }
-    if failed {
-        eprintln!("grsh-fuzz: findings are in {}", cli.crashes.display());
-        ExitCode::FAILURE
-    } else {
-        ExitCode::SUCCESS
-    }
+    finish(failed, cli)
 }
 
 fn main() -> ExitCode {
@@ -1057,10 +1062,5 @@ fn main() -> ExitCode {
             }
         }
     }
-    if failed {
-        eprintln!("grsh-fuzz: findings are in {}", cli.crashes.display());
-        ExitCode::FAILURE
-    } else {
-        ExitCode::SUCCESS
-    }
+    finish(failed, &cli)
 }
