@@ -460,6 +460,16 @@ impl<'c> Framebuffer<'c> {
     /// ray (unit direction) for `camera` and the `near` plane used to draw, `INFINITY`
     /// where the depth is still the cleared value.
     pub fn read_image(&self, camera: &Camera, near: f32) -> Result<Image> {
+        self.read_image_over(camera, near, None)
+    }
+
+    /// As [`Framebuffer::read_image`], with opaque fragments drawn apart merged in as the
+    /// depth test would have merged them: `over` holds, per pixel in GL's row order, a
+    /// window depth's bits (high 32 bits) and an RGBA8 colour packed as GLSL's
+    /// `packUnorm4x8` packs it (low), `0` where there is none, and a fragment replaces the
+    /// framebuffer's pixel where it is nearer (`GL_GREATER`). The preview's strands drawn
+    /// on the CPU come in this way, at no cost beyond this pass over the pixels.
+    pub fn read_image_over(&self, camera: &Camera, near: f32, over: Option<&[u64]>) -> Result<Image> {
         use grsh_engine::glam::Vec3;
         use rayon::prelude::*;
         let mut readback = self.readback.borrow_mut();
@@ -477,6 +487,16 @@ impl<'c> Framebuffer<'c> {
         let w = self.width as usize;
         let (float, height) = (self.float, self.height as usize);
         let (bytes, floats): (&[[u8; 4]], &[[f32; 4]]) = (bytes, floats);
+        if let Some(over) = over {
+            if over.len() != w * height {
+                return Err(backend_error(format!(
+                    "{} fragments to merge into a {} x {} framebuffer",
+                    over.len(),
+                    self.width,
+                    self.height
+                )));
+            }
+        }
         image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w)).enumerate().for_each(
             |(y, (colour, depth))| {
                 let gl_row = (height - 1 - y) * w;
@@ -489,7 +509,17 @@ impl<'c> Framebuffer<'c> {
                         *c = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32) / 255.0;
                     }
                 }
+                let over = over.map(|o| &o[gl_row..gl_row + w]);
                 for (x, (d, &win)) in depth.iter_mut().zip(&window[gl_row..gl_row + w]).enumerate() {
+                    let mut win = win;
+                    if let Some(&key) = over.map(|o| &o[x]) {
+                        let near_depth = f32::from_bits((key >> 32) as u32);
+                        if key != 0 && near_depth > win {
+                            win = near_depth;
+                            let byte = |shift: u32| ((key >> shift) & 0xff) as f32;
+                            colour[x] = Vec3::new(byte(0), byte(8), byte(16)) / 255.0;
+                        }
+                    }
                     *d = projection.engine_depth(win, x as u32, y as u32);
                 }
             },

@@ -19,7 +19,9 @@
 //!   when they come with GPU shading inputs they are first shaded per point by the
 //!   [`FibreShader`]'s compute shader (`fibre.glsl`).
 //! - [`PreviewRenderer`] (renderer `"gl-preview"`) and [`GlPlugin`] (plugin `"gl"`), which
-//!   registers it.
+//!   registers it. On a software device the preview's hair lines are stepped on the CPU
+//!   (`strand_raster`) and merged into the image as it is read back
+//!   ([`Framebuffer::read_image_over`]); its parameter `strand_lines` chooses.
 //!
 //! Architecture invariant: it depends on `grsh-engine` alone among workspace crates (plus
 //! `glutin` with only its EGL feature, `gl` and `rayon`). It must not import the ray
@@ -35,8 +37,9 @@
 //!   ribbons with mitred joints, over the background (its colour per pixel, its depth
 //!   interpolated across smooth surfaces) and each block averaged, so that strands side
 //!   by side in a pixel cover it once rather than blending as if they overlapped.
-//! - The preview renderer has none: it takes the job's camera, size, ambient light and
-//!   lights; one sample per pixel, no shadows.
+//! - The preview renderer's `strand_lines` (`"auto"`, `"gl"` or `"cpu"`): who draws its
+//!   hair lines. It takes the job's camera, size, ambient light and lights; one sample
+//!   per pixel, no shadows.
 //!
 //! # Depth
 //! Every pass uses [`projection::Projection`]: the engine camera's x/y projection with a
@@ -62,11 +65,12 @@ pub mod fibre;
 pub mod hair;
 pub mod preview;
 pub mod projection;
+mod strand_raster;
 
 pub use context::{thread_context, Framebuffer, GlContext, BACKEND, INSTALL_HINT};
 pub use fibre::FibreShader;
 pub use hair::{HairInput, HairOutput, HairPass, HairStrands, HairTimings};
-pub use preview::PreviewRenderer;
+pub use preview::{PreviewRenderer, StrandLines};
 
 use grsh_engine::{CompositeJob, CompositeOutput, Plugin, Registry, Result, StrandCompositor};
 
@@ -80,7 +84,7 @@ impl Plugin for GlPlugin {
         "gl"
     }
     fn build(&self, registry: &mut Registry) -> Result<()> {
-        registry.register_renderer(PreviewRenderer)?;
+        registry.register_renderer(PreviewRenderer::default())?;
         registry.register_strand_shader(FibreShader)?;
         registry.register_strand_compositor(GlCompositor)
     }

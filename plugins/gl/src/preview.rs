@@ -8,13 +8,14 @@ use std::time::Instant;
 
 use grsh_engine::glam::{DMat3, DMat4, Mat3, Vec3};
 use grsh_engine::{
-    CurveSet, EngineError, Geometry, Image, RenderContext, RenderJob, RenderOutput, RenderStats, Renderer, Result,
-    TriangleMesh,
+    CurveSet, EngineError, Geometry, Image, ParamSpec, ParamValue, RenderContext, RenderJob, RenderOutput, RenderStats,
+    Renderer, Result, TriangleMesh,
 };
 
 use crate::context::{Buffers, Framebuffer, GlContext, Program};
 use crate::hair::{common_state, Blend, LineDrawer, FULLSCREEN_VS};
 use crate::projection::{Projection, DEFAULT_NEAR};
+use crate::strand_raster::{pack_colour, StrandRaster};
 
 /// Longitude and latitude steps of the UV sphere spheres are tessellated into.
 pub const SPHERE_SLICES: u32 = 32;
@@ -58,10 +59,24 @@ void main() {
 }
 "#;
 
+/// The most lights the mesh shader reads from a uniform block; scenes with more use the
+/// same shader over a storage buffer. 256 × 48 bytes is within the 16 KiB every GL 4.5
+/// device allows a uniform block.
+const MAX_UNIFORM_LIGHTS: usize = 256;
+
+/// The mesh shader's lights from a uniform block, for up to [`MAX_UNIFORM_LIGHTS`]: on
+/// llvmpipe a storage buffer read in the per-light loop cost the face demo's head 9 ms
+/// of a dragging frame with two lights (the frame's mesh pass took 13.5 ms; from a
+/// uniform block, 4.5–6 ms).
+const LIGHTS_UNIFORM: &str = "layout(std140, binding = 0) uniform Lights { Light lights[256]; };";
+/// The mesh shader's lights from a storage buffer, for scenes with more.
+const LIGHTS_STORAGE: &str = "layout(std430, binding = 0) readonly buffer Lights { Light lights[]; };";
+
 /// `ambient·kd + Σ lights colour·att(d)·kd·|N·L|`: two-sided, no specular, no shadows.
+/// `LIGHTS` is [`LIGHTS_UNIFORM`] or [`LIGHTS_STORAGE`].
 const MESH_FS: &str = r#"#version 450 core
 struct Light { vec4 position; vec4 colour; vec4 falloff; };
-layout(std430, binding = 0) readonly buffer Lights { Light lights[]; };
+LIGHTS
 uniform int light_count;
 uniform vec3 kd;
 uniform vec3 ambient;
@@ -189,26 +204,35 @@ enum GpuPrototype {
         buffers: Buffers<'static>,
         count: usize,
     },
-    /// A line drawer holding the curve's points and colours, and the segment indices of
-    /// the density it was last drawn at.
+    /// The segment indices of the density the curve set was last drawn at, and either a
+    /// line drawer holding its points and colours or, for the CPU's lines, each point's
+    /// packed colour (the points are the geometry's own).
     Curves {
-        lines: LineDrawer<'static>,
+        lines: CurveLines,
         stride: usize,
         count: usize,
     },
     Nothing,
 }
 
+/// A curve set's upload for one of the two ways of drawing it.
+enum CurveLines {
+    Gl(LineDrawer<'static>),
+    Cpu { colours: Vec<u32>, segments: Vec<u32> },
+}
+
 /// A prototype's upload, and the geometry it came from: holding the geometry's `Arc`
 /// keeps its address (the cache key) from being reused while the upload is cached.
 struct Cached {
-    _geometry: Geometry,
+    geometry: Geometry,
     gpu: GpuPrototype,
     frame: u64,
 }
 
 struct MeshProgram {
     program: Program<'static>,
+    /// Whether the lights come from a storage buffer (else a uniform block).
+    storage: bool,
     clip_from_object: i32,
     world_from_object: i32,
     normal_to_world: i32,
@@ -252,16 +276,28 @@ fn upload_mesh(ctx: &'static GlContext, data: &MeshData) -> Result<GpuPrototype>
     Ok(GpuPrototype::Mesh { buffers, count: data.indices.len() })
 }
 
-/// Uploads a curve set's points and colours (once per curve set).
-fn upload_curves(ctx: &'static GlContext, curves: &CurveSet) -> Result<GpuPrototype> {
-    let lines = LineDrawer::new(ctx)?;
-    let points: Vec<Vec3> = curves.points.iter().map(|&(p, _)| p).collect();
-    let mut colours = Vec::with_capacity(points.len());
+/// Each point's colour: its strand's, white where the curve set has none.
+fn point_colours(curves: &CurveSet) -> Vec<[f32; 4]> {
+    let mut colours = Vec::with_capacity(curves.points.len());
     for s in 0..curves.strand_count() {
         let c = curves.strand_colours.get(s).copied().unwrap_or([1.0; 4]);
         colours.extend(std::iter::repeat_n(c, curves.strand(s).len()));
     }
-    lines.upload_vertices(&points, &colours)?;
+    colours
+}
+
+/// Uploads a curve set's points and colours (once per curve set), or for the CPU's
+/// lines packs its colours.
+fn upload_curves(ctx: &'static GlContext, curves: &CurveSet, cpu: bool) -> Result<GpuPrototype> {
+    let colours = point_colours(curves);
+    let lines = if cpu {
+        CurveLines::Cpu { colours: colours.into_iter().map(pack_colour).collect(), segments: Vec::new() }
+    } else {
+        let lines = LineDrawer::new(ctx)?;
+        let points: Vec<Vec3> = curves.points.iter().map(|&(p, _)| p).collect();
+        lines.upload_vertices(&points, &colours)?;
+        CurveLines::Gl(lines)
+    };
     Ok(GpuPrototype::Curves { lines, stride: 0, count: 0 })
 }
 
@@ -377,8 +413,54 @@ fn describe(geometry: &Geometry) -> Option<MeshData> {
 /// renderer is `Send + Sync` and a window that turns a scene re-renders it without
 /// compiling or uploading anything: only the draw and the readback remain. One sample
 /// per pixel, whatever the job's options ask.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct PreviewRenderer;
+///
+/// How the curves' lines are drawn is its parameter `strand_lines`: by default
+/// (`"auto"`) as `GL_LINES` on a GPU and on the CPU ([`crate::strand_raster`]) where the
+/// GL device is Mesa's software rasteriser, which draws many short lines slowly (the same
+/// pixels, up to the GL's rounding, in a fifth of the time on the face demo's dragging
+/// frame); `"gl"` or `"cpu"` choose one whatever the device.
+#[derive(Clone, Debug)]
+pub struct PreviewRenderer {
+    specs: Vec<ParamSpec>,
+}
+
+impl Default for PreviewRenderer {
+    fn default() -> Self {
+        PreviewRenderer {
+            specs: vec![ParamSpec::optional(
+                "strand_lines",
+                ParamValue::Text("auto".into()),
+                "who draws the hair's lines: \"gl\" (GL_LINES), \"cpu\" (stepped on the CPU's cores, merged by depth) or \"auto\" (the CPU where the GL device is the llvmpipe software rasteriser, which draws many short lines slowly; the GL on a GPU)",
+            )],
+        }
+    }
+}
+
+/// Who rasterises the preview's curves (the renderer's `strand_lines`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StrandLines {
+    /// The CPU on a software GL device, the GL on a GPU.
+    #[default]
+    Auto,
+    /// `GL_LINES`, whatever the device.
+    Gl,
+    /// The CPU, whatever the device: stepped along each line with all cores and merged
+    /// into the image, nearest fragment first, as the framebuffer is read back.
+    Cpu,
+}
+
+impl StrandLines {
+    pub const NAMES: [&'static str; 3] = ["auto", "gl", "cpu"];
+
+    pub fn from_name(name: &str) -> Option<StrandLines> {
+        match name {
+            "auto" => Some(StrandLines::Auto),
+            "gl" => Some(StrandLines::Gl),
+            "cpu" => Some(StrandLines::Cpu),
+            _ => None,
+        }
+    }
+}
 
 impl Renderer for PreviewRenderer {
     fn name(&self) -> &str {
@@ -388,8 +470,19 @@ impl Renderer for PreviewRenderer {
         "OpenGL rasteriser: two-sided Lambert surfaces, hair as unlit lines at the frame's density"
     }
 
+    fn params(&self) -> &[ParamSpec] {
+        &self.specs
+    }
+
     fn render(&self, job: &RenderJob<'_>, rctx: &RenderContext<'_>) -> Result<RenderOutput> {
         job.camera.validate().map_err(EngineError::InvalidScene)?;
+        let name = rctx.params.text("strand_lines")?;
+        let strands = StrandLines::from_name(name).ok_or_else(|| {
+            EngineError::Param(format!(
+                "`strand_lines` must be one of {}, got {name:?}",
+                StrandLines::NAMES.map(|n| format!("\"{n}\"")).join(", ")
+            ))
+        })?;
         // Fails early, with the engine's message, for sizes no image can have.
         Image::try_new(job.width, job.height)?;
         let build_start = Instant::now();
@@ -399,7 +492,12 @@ impl Renderer for PreviewRenderer {
             if slot.is_none() {
                 *slot = Some(PreviewState::new(ctx)?);
             }
-            slot.as_mut().expect("set above").render(job, rctx, build_start)
+            let cpu = match strands {
+                StrandLines::Auto => ctx.is_software(),
+                StrandLines::Gl => false,
+                StrandLines::Cpu => true,
+            };
+            slot.as_mut().expect("set above").render(job, rctx, build_start, cpu)
         })
     }
 }
@@ -414,36 +512,68 @@ struct PreviewState {
     sky: Program<'static>,
     sky_vao: Buffers<'static>,
     mesh: MeshProgram,
+    /// The mesh program for scenes with more than [`MAX_UNIFORM_LIGHTS`] lights, made
+    /// when one first comes.
+    many_lights_mesh: Option<MeshProgram>,
     light_buffer: Buffers<'static>,
     framebuffer: Option<Framebuffer<'static>>,
     cache: HashMap<usize, Cached>,
     frame: u64,
+    /// The CPU's lines, kept between frames (a frame-sized buffer costs a page fault per
+    /// 4 KiB when it is new); merged into the image as it is read back.
+    strand_raster: StrandRaster,
+}
+
+impl MeshProgram {
+    fn new(ctx: &'static GlContext, storage: bool) -> Result<MeshProgram> {
+        let fs = MESH_FS.replace("LIGHTS", if storage { LIGHTS_STORAGE } else { LIGHTS_UNIFORM });
+        let program = Program::new(ctx, "preview mesh", MESH_VS, &fs)?;
+        Ok(MeshProgram {
+            clip_from_object: program.uniform("clip_from_object"),
+            world_from_object: program.uniform("world_from_object"),
+            normal_to_world: program.uniform("normal_to_world"),
+            kd: program.uniform("kd"),
+            ambient: program.uniform("ambient"),
+            light_count: program.uniform("light_count"),
+            program,
+            storage,
+        })
+    }
+
+    /// Where the lights are bound for this program.
+    fn light_target(&self) -> u32 {
+        if self.storage {
+            gl::SHADER_STORAGE_BUFFER
+        } else {
+            gl::UNIFORM_BUFFER
+        }
+    }
 }
 
 impl PreviewState {
     fn new(ctx: &'static GlContext) -> Result<PreviewState> {
-        let program = Program::new(ctx, "preview mesh", MESH_VS, MESH_FS)?;
         Ok(PreviewState {
             ctx,
             sky: Program::new(ctx, "sky", FULLSCREEN_VS, SKY_FS)?,
             sky_vao: Buffers::new(ctx, 0)?,
-            mesh: MeshProgram {
-                clip_from_object: program.uniform("clip_from_object"),
-                world_from_object: program.uniform("world_from_object"),
-                normal_to_world: program.uniform("normal_to_world"),
-                kd: program.uniform("kd"),
-                ambient: program.uniform("ambient"),
-                light_count: program.uniform("light_count"),
-                program,
-            },
+            mesh: MeshProgram::new(ctx, false)?,
+            many_lights_mesh: None,
             light_buffer: Buffers::new(ctx, 1)?,
             framebuffer: None,
             cache: HashMap::new(),
             frame: 0,
+            strand_raster: StrandRaster::default(),
         })
     }
 
-    fn render(&mut self, job: &RenderJob<'_>, rctx: &RenderContext<'_>, build_start: Instant) -> Result<RenderOutput> {
+    /// Renders a frame; `cpu` draws the curves with [`StrandRaster`] rather than `GL_LINES`.
+    fn render(
+        &mut self,
+        job: &RenderJob<'_>,
+        rctx: &RenderContext<'_>,
+        build_start: Instant,
+        cpu: bool,
+    ) -> Result<RenderOutput> {
         let ctx = self.ctx;
         let (w, h) = (job.width, job.height);
         if self.framebuffer.as_ref().is_none_or(|fb| (fb.width(), fb.height()) != (w, h)) {
@@ -455,8 +585,9 @@ impl PreviewState {
         self.frame += 1;
         let frame = self.frame;
 
-        // Lights, std430: three vec4 per light.
-        let light_data: Vec<[f32; 4]> = job
+        // Lights, three vec4 per light (std140 and std430 lay them out alike), padded
+        // to the uniform block's fixed size when they fit it.
+        let mut light_data: Vec<[f32; 4]> = job
             .lights
             .iter()
             .flat_map(|l| {
@@ -468,15 +599,22 @@ impl PreviewState {
                 ]
             })
             .collect();
+        let many_lights = job.lights.len() > MAX_UNIFORM_LIGHTS;
+        if many_lights && self.many_lights_mesh.is_none() {
+            self.many_lights_mesh = Some(MeshProgram::new(ctx, true)?);
+        }
+        if !many_lights {
+            light_data.resize(3 * MAX_UNIFORM_LIGHTS, [0.0; 4]);
+        }
+        let mesh = if many_lights { self.many_lights_mesh.as_ref().expect("made above") } else { &self.mesh };
+        let light_target = mesh.light_target();
         ctx.make_current()?;
         // SAFETY: the context is current; the data outlives the copying call.
         unsafe {
-            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.light_buffer.buffers[0]);
-            let bytes = size_of_val(light_data.as_slice()).max(16);
-            let zero = [[0f32; 4]];
-            let ptr = if light_data.is_empty() { zero.as_ptr() } else { light_data.as_ptr() };
-            gl::BufferData(gl::SHADER_STORAGE_BUFFER, bytes as isize, ptr.cast(), gl::STREAM_DRAW);
-            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
+            gl::BindBuffer(light_target, self.light_buffer.buffers[0]);
+            let bytes = size_of_val(light_data.as_slice()) as isize;
+            gl::BufferData(light_target, bytes, light_data.as_ptr().cast(), gl::STREAM_DRAW);
+            gl::BindBuffer(light_target, 0);
         }
         ctx.check_error("uploading lights")?;
 
@@ -490,17 +628,24 @@ impl PreviewState {
             }
             let geometry = scene.prototypes[inst.prototype].geometry()?;
             let key = geometry_key(&geometry);
+            // An upload for the other way of drawing curves (a renderer with other
+            // `strands` on this thread) is made again.
+            if let Some(Cached { gpu: GpuPrototype::Curves { lines, .. }, .. }) = self.cache.get(&key) {
+                if matches!(lines, CurveLines::Cpu { .. }) != cpu {
+                    self.cache.remove(&key);
+                }
+            }
             let entry = match self.cache.entry(key) {
                 std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
                 std::collections::hash_map::Entry::Vacant(v) => {
                     let gpu = match &geometry {
-                        Geometry::Curves(c) => upload_curves(ctx, c)?,
+                        Geometry::Curves(c) => upload_curves(ctx, c, cpu)?,
                         g => match describe(g) {
                             Some(data) => upload_mesh(ctx, &data)?,
                             None => GpuPrototype::Nothing,
                         },
                     };
-                    v.insert(Cached { _geometry: geometry.clone(), gpu, frame })
+                    v.insert(Cached { geometry: geometry.clone(), gpu, frame })
                 }
             };
             entry.frame = frame;
@@ -508,8 +653,12 @@ impl PreviewState {
             {
                 if *s != stride {
                     let indices = strand_segments(c, stride);
-                    lines.upload_indices(&indices)?;
-                    (*s, *count) = (stride, indices.len());
+                    *count = indices.len();
+                    match lines {
+                        CurveLines::Gl(lines) => lines.upload_indices(&indices)?,
+                        CurveLines::Cpu { segments, .. } => *segments = indices,
+                    }
+                    *s = stride;
                 }
             }
             keys[inst.prototype] = Some(key);
@@ -522,7 +671,7 @@ impl PreviewState {
         let fb = self.framebuffer.as_ref().expect("made above");
         rctx.progress.start("rasterising", scene.instances.len() as u64);
         fb.clear([0.0, 0.0, 0.0, 1.0])?;
-        let mesh = &self.mesh;
+        let mesh = if many_lights { self.many_lights_mesh.as_ref().expect("made above") } else { &self.mesh };
         // Meshes.
         // SAFETY: the context is current; programs and VAOs are alive.
         unsafe {
@@ -532,7 +681,7 @@ impl PreviewState {
             gl::DepthFunc(gl::GREATER);
             gl::DepthMask(gl::TRUE);
             gl::UseProgram(mesh.program.id);
-            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, self.light_buffer.buffers[0]);
+            gl::BindBufferBase(light_target, 0, self.light_buffer.buffers[0]);
             gl::Uniform1i(mesh.light_count, job.lights.len() as i32);
             gl::Uniform3f(mesh.ambient, job.ambient.x, job.ambient.y, job.ambient.z);
         }
@@ -562,19 +711,44 @@ impl PreviewState {
         // SAFETY: the context is current.
         unsafe {
             gl::BindVertexArray(0);
-            gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, 0, 0);
+            gl::BindBufferBase(light_target, 0, 0);
             gl::UseProgram(0);
         }
         ctx.check_error("drawing preview meshes")?;
 
         // Curves: opaque lines in the strand colours.
-        for inst in &scene.instances {
-            let Some(key) = keys[inst.prototype] else { continue };
-            if let GpuPrototype::Curves { lines, count, .. } = &self.cache[&key].gpu {
-                let m = (clip_from_world * inst.world_from_object).as_mat4();
-                fb.bind()?;
-                lines.draw_segments(&m, Blend::Opaque, *count)?;
-                rctx.progress.advance(1);
+        let mut strands_drawn = false;
+        if cpu {
+            self.strand_raster.clear(w, h);
+            let mut any = false;
+            for inst in &scene.instances {
+                let Some(key) = keys[inst.prototype] else { continue };
+                let cached = &self.cache[&key];
+                if let (
+                    GpuPrototype::Curves { lines: CurveLines::Cpu { colours, segments }, .. },
+                    Geometry::Curves(c),
+                ) = (&cached.gpu, &cached.geometry)
+                {
+                    if rctx.progress.cancelled() {
+                        return Err(EngineError::Cancelled);
+                    }
+                    let m = (clip_from_world * inst.world_from_object).as_mat4();
+                    self.strand_raster.draw(&m, &c.points, colours, segments, DEFAULT_NEAR);
+                    any = true;
+                    rctx.progress.advance(1);
+                }
+            }
+            self.strand_raster.finish();
+            strands_drawn = any;
+        } else {
+            for inst in &scene.instances {
+                let Some(key) = keys[inst.prototype] else { continue };
+                if let GpuPrototype::Curves { lines: CurveLines::Gl(lines), count, .. } = &self.cache[&key].gpu {
+                    let m = (clip_from_world * inst.world_from_object).as_mat4();
+                    fb.bind()?;
+                    lines.draw_segments(&m, Blend::Opaque, *count)?;
+                    rctx.progress.advance(1);
+                }
             }
         }
         // The sky last, where nothing was drawn: the pixels still at the cleared depth (0,
@@ -605,7 +779,8 @@ impl PreviewState {
         }
         ctx.check_error("drawing the sky")?;
         rctx.progress.finish();
-        let image = fb.read_image(&job.camera, DEFAULT_NEAR)?;
+        let over = strands_drawn.then(|| self.strand_raster.keys());
+        let image = fb.read_image_over(&job.camera, DEFAULT_NEAR, over)?;
         let stats = RenderStats {
             build_seconds,
             trace_seconds: trace_start.elapsed().as_secs_f64(),

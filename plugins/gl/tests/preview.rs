@@ -14,7 +14,7 @@ use grsh_engine::{
     SphereSet, TraceableScene, TriangleMesh,
 };
 use grsh_gl::preview::background;
-use grsh_gl::{GlPlugin, PreviewRenderer};
+use grsh_gl::{GlPlugin, PreviewRenderer, StrandLines};
 
 struct Prim(Geometry);
 
@@ -54,6 +54,10 @@ fn scene(items: Vec<(Geometry, DMat4, Material)>) -> FlatScene {
 }
 
 fn render(flat: &FlatScene, camera: Camera, w: u32, h: u32, lights: &[PointLight]) -> Image {
+    render_with(flat, camera, w, h, lights, StrandLines::Auto)
+}
+
+fn render_with(flat: &FlatScene, camera: Camera, w: u32, h: u32, lights: &[PointLight], strands: StrandLines) -> Image {
     let job = RenderJob {
         scene: flat,
         camera,
@@ -64,7 +68,14 @@ fn render(flat: &FlatScene, camera: Camera, w: u32, h: u32, lights: &[PointLight
         options: RenderOptions::default(),
         window: None,
     };
-    let params = grsh_engine::StageParams::default();
+    let renderer = PreviewRenderer::default();
+    let name = match strands {
+        StrandLines::Auto => "auto",
+        StrandLines::Gl => "gl",
+        StrandLines::Cpu => "cpu",
+    };
+    let given = [("strand_lines".to_string(), grsh_engine::ParamValue::Text(name.into()))];
+    let params = grsh_engine::StageParams::check(renderer.params(), &given).unwrap();
     let ctx = RenderContext {
         accelerator: &NoAccelerator,
         prebuilt: None,
@@ -73,7 +84,7 @@ fn render(flat: &FlatScene, camera: Camera, w: u32, h: u32, lights: &[PointLight
         params: &params,
         progress: &NoProgress,
     };
-    PreviewRenderer.render(&job, &ctx).unwrap_or_else(|e| panic!("{e}")).image
+    renderer.render(&job, &ctx).unwrap_or_else(|e| panic!("{e}")).image
 }
 
 fn cam() -> Camera {
@@ -239,6 +250,22 @@ fn custom_geometry_is_drawn_through_its_tessellation_or_skipped() {
     assert!(img.depth.iter().all(|d| d.is_infinite()));
 }
 
+/// Past the uniform block's 256 lights the mesh shader reads them from a storage buffer:
+/// 300 lights of a 300th of the brightness light a sphere as one light does.
+#[test]
+fn a_scene_with_hundreds_of_lights_is_lit_as_with_their_sum() {
+    let flat = scene(vec![(unit_sphere(), DMat4::IDENTITY, DEFAULT_MATERIAL)]);
+    let one = light_at_eye();
+    let many: Vec<PointLight> = (0..300).map(|_| PointLight { colour: one.colour / 300.0, ..one }).collect();
+    let a = render(&flat, cam(), 64, 48, &[one]);
+    let b = render(&flat, cam(), 64, 48, &many);
+    let c = render(&flat, cam(), 64, 48, &many[..200]);
+    let worst = (0..a.colour.len()).map(|i| (a.colour[i] - b.colour[i]).abs().max_element()).fold(0.0, f32::max);
+    assert!(worst <= 1.5 / 255.0, "300 lights differ from their sum by {worst}");
+    let centre = a.index(32, 24);
+    assert!(a.colour[centre].x > c.colour[centre].x + 0.1, "200 of the 300 light it less: {:?}", c.colour[centre]);
+}
+
 #[test]
 fn curves_are_drawn_as_lines_in_their_colours() {
     let camera = cam();
@@ -256,16 +283,118 @@ fn curves_are_drawn_as_lines_in_their_colours() {
     // Moved up by the instance matrix: y = 0.5 → above the image centre.
     let m = DMat4::from_translation(DVec3::new(0.0, 0.5, 0.0));
     let (w, h) = (48, 48);
-    let img = render(&scene(vec![(g, m, DEFAULT_MATERIAL)]), camera, w, h, &[]);
-    let lit: Vec<(u32, u32)> = (0..w * h)
-        .filter(|&i| bytes_of(img.colour[i as usize]) == [255, byte(0.5), 0])
-        .map(|i| (i % w, i / w))
-        .collect();
-    assert!(lit.len() >= 20, "{} pixels in the curve's colour", lit.len());
-    assert!(lit.iter().all(|&(_, y)| y < h / 2), "the curve is drawn above the centre");
-    let (x, y) = lit[lit.len() / 2];
-    let d = img.depth[img.index(x, y)];
-    assert!((d - 10.0).abs() < 0.2, "curve depth {d}");
+    let flat = scene(vec![(g, m, DEFAULT_MATERIAL)]);
+    for strands in [StrandLines::Gl, StrandLines::Cpu] {
+        let img = render_with(&flat, camera, w, h, &[], strands);
+        let lit: Vec<(u32, u32)> = (0..w * h)
+            .filter(|&i| bytes_of(img.colour[i as usize]) == [255, byte(0.5), 0])
+            .map(|i| (i % w, i / w))
+            .collect();
+        assert!(lit.len() >= 20, "{strands:?}: {} pixels in the curve's colour", lit.len());
+        assert!(lit.iter().all(|&(_, y)| y < h / 2), "{strands:?}: the curve is drawn above the centre");
+        let (x, y) = lit[lit.len() / 2];
+        let d = img.depth[img.index(x, y)];
+        assert!((d - 10.0).abs() < 0.2, "{strands:?}: curve depth {d}");
+    }
+}
+
+/// Strand colours at every level come out of the CPU's lines in the bytes the GL writes
+/// for them; halfway between two levels, in one of the two (the GL's line colour is
+/// interpolated, and a value within a unit in the last place of a half may go either way).
+#[test]
+fn strands_drawn_on_the_cpu_have_the_gl_s_bytes_at_every_level() {
+    // One horizontal strand per row, its red the row's value: levels, halves and
+    // values just off them.
+    let (w, h) = (16u32, 240u32);
+    let camera =
+        Camera { eye: DVec3::new(0.0, 0.0, 10.0), view: DVec3::new(0.0, 0.0, -1.0), up: DVec3::Y, fov_y_degrees: 40.0 };
+    let half_height = 10.0 * (20.0f64).to_radians().tan();
+    let mut curves = CurveSet::default();
+    let mut values = Vec::new();
+    for row in 0..h {
+        let v = match row % 3 {
+            0 => (row / 3) as f32 / 79.0,
+            1 => ((row / 3) as f32 * 3.2 + 0.5) / 255.0,
+            _ => ((row / 3) as f32 * 3.2 + 0.5) / 255.0 + 1e-7,
+        };
+        values.push(v.min(1.0));
+        let y = ((1.0 - (row as f64 + 0.5) / h as f64 * 2.0) * half_height) as f32;
+        curves.strand_starts.push(curves.points.len() as u32);
+        curves.points.push((Vec3::new(-20.0, y, 0.0), 0.01));
+        curves.points.push((Vec3::new(20.0, y, 0.0), 0.01));
+        curves.strand_colours.push([v.min(1.0), 1.0 - v.min(1.0), 0.5, 1.0]);
+    }
+    let flat = scene(vec![(Geometry::Curves(Arc::new(curves)), DMat4::IDENTITY, DEFAULT_MATERIAL)]);
+    let gl = render_with(&flat, camera, w, h, &[], StrandLines::Gl);
+    let cpu = render_with(&flat, camera, w, h, &[], StrandLines::Cpu);
+    let mut wrong = Vec::new();
+    for row in 0..h {
+        let (a, b) = (bytes_of(gl.pixel(w / 2, row)), bytes_of(cpu.pixel(w / 2, row)));
+        let v = values[row as usize];
+        let near_half = |v: f32| ((v * 255.0).fract() - 0.5).abs() < 1e-3;
+        let allowed = |k: usize, x: f32| a[k] == b[k] || (near_half(x) && a[k].abs_diff(b[k]) == 1);
+        if !(allowed(0, v) && allowed(1, 1.0 - v) && a[2] == b[2]) {
+            wrong.push((v, a, b));
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "{} of {h} colours differ (value, GL, CPU): {:?}",
+        wrong.len(),
+        &wrong[..wrong.len().min(8)]
+    );
+}
+
+/// Random strands around, behind, in front of and through a sphere, some reaching
+/// behind the eye: the lines drawn on the CPU (what llvmpipe gets by default) are the
+/// GL's, pixel for pixel but for the GL's own rounding, and meshes hide them alike.
+#[test]
+fn strands_drawn_on_the_cpu_are_the_gl_lines_and_meshes_hide_them_alike() {
+    let mut seed = 7u64;
+    let mut rnd = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let mut curves = CurveSet::default();
+    for s in 0..1500 {
+        curves.strand_starts.push(curves.points.len() as u32);
+        let mut p = Vec3::new(3.5 * rnd(), 2.5 * rnd(), 3.0 * rnd());
+        // A few strands run from behind the sphere to past the eye (z = 10).
+        let step = if s % 100 == 0 { Vec3::new(0.05 * rnd(), 0.05 * rnd(), 1.6) } else { Vec3::ZERO };
+        for _ in 0..9 {
+            curves.points.push((p, 0.01));
+            p += step + 0.25 * Vec3::new(rnd(), rnd(), rnd());
+        }
+        curves.strand_colours.push([0.5 + 0.5 * rnd(), 0.5 + 0.5 * rnd(), 0.5 + 0.5 * rnd(), 1.0]);
+    }
+    let flat = scene(vec![
+        (unit_sphere(), DMat4::from_scale(DVec3::splat(1.5)), DEFAULT_MATERIAL),
+        (Geometry::Curves(Arc::new(curves)), DMat4::IDENTITY, DEFAULT_MATERIAL),
+    ]);
+    let (w, h) = (200, 150);
+    let gl = render_with(&flat, cam(), w, h, &[light_at_eye()], StrandLines::Gl);
+    let cpu = render_with(&flat, cam(), w, h, &[light_at_eye()], StrandLines::Cpu);
+    let n = (w * h) as usize;
+    let differ = (0..n).filter(|&i| bytes_of(gl.colour[i]) != bytes_of(cpu.colour[i])).count();
+    let sky = background(Vec3::Z);
+    let hair = (0..n).filter(|&i| gl.depth[i].is_finite() && (gl.depth[i] - 10.0).abs() > 1.6).count();
+    assert!(hair > n / 5, "{hair} pixels of hair or sphere of {n}; sky {sky:?}");
+    assert!(differ * 100 < n * 3, "{differ} of {n} pixels differ between GL_LINES and the CPU's lines");
+    // Where both drew the same colour, the depth is the same but where the two pick
+    // another segment of the strand (at joints, where the GL's diamond rule and the
+    // CPU's half-open steps part): a segment that runs towards the eye spans a good
+    // part of a unit of depth in a pixel or two.
+    let (mut same, mut exact) = (0, 0);
+    for i in 0..n {
+        if bytes_of(gl.colour[i]) == bytes_of(cpu.colour[i]) && gl.depth[i].is_finite() {
+            let e = (gl.depth[i] - cpu.depth[i]).abs() / gl.depth[i];
+            assert!(e <= 0.1, "pixel {i}: depth {} (GL) and {} (CPU)", gl.depth[i], cpu.depth[i]);
+            same += 1;
+            exact += usize::from(e <= 1e-4);
+        }
+    }
+    eprintln!("{differ} of {n} pixels differ; {exact} of {same} alike have the same depth within 1e-4");
+    assert!(same > n / 5 && exact * 100 > same * 95, "{exact} of {same} pixels have the same depth");
 }
 
 #[test]
