@@ -600,6 +600,10 @@ const SHADED_BINS: usize = 9;
 /// Per point, whether it starts (1) or ends (2) its strand: where ribbons join.
 const ENDS: usize = 10;
 
+/// What the GPU shading wrote, read back: per point the colour averaged across the fibre
+/// and the packed quarters.
+pub(crate) type Shaded = (Vec<[f32; 4]>, Vec<[u32; 4]>);
+
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
 pub(crate) struct RibbonDrawer<'c> {
@@ -711,7 +715,9 @@ impl<'c> RibbonDrawer<'c> {
     /// one unused point, so that the wide lines can read each vertex's previous point as
     /// an attribute of the same buffer twelve bytes earlier; every shader here reads point
     /// `i` at `i + 1`.
-    pub fn upload_strands(&self, strands: &HairStrands, order: &[u32], how: WidthDrawing) -> Result<()> {
+    /// With `how` `None`, only what the GPU shading reads (the strands are drawn on the
+    /// CPU).
+    pub fn upload_strands(&self, strands: &HairStrands, order: &[u32], how: Option<WidthDrawing>) -> Result<()> {
         self.ctx.make_current()?;
         let bytes = size_of_val(strands.points.as_slice());
         // SAFETY: the context is current; the buffer gets room for the prefix and the
@@ -726,11 +732,12 @@ impl<'c> RibbonDrawer<'c> {
         self.upload(COLOURS, &strands.colours);
         self.upload(RADII, &strands.radii);
         match how {
-            WidthDrawing::Ribbons => {
+            None => {}
+            Some(WidthDrawing::Ribbons) => {
                 self.upload(ORDER, order);
                 self.upload(ENDS, &strand_ends(strands));
             }
-            WidthDrawing::Lines(_) => {
+            Some(WidthDrawing::Lines(_)) => {
                 let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
                 // SAFETY: as in `upload`; the index buffer is bound to the VAO when drawn. An
                 // empty list (all the hair hidden) gets four uninitialised bytes, never read:
@@ -812,6 +819,29 @@ impl<'c> RibbonDrawer<'c> {
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, COLOURS as u32, self.buffers.buffers[SHADED]);
         }
         self.ctx.check_error("shading hair on the GPU")
+    }
+
+    /// What `shade` wrote for the strands' `n` points: each one's colour averaged across
+    /// the fibre and its packed quarters (points of no drawn segment hold whatever the
+    /// buffers held).
+    pub fn read_shaded(&self, n: usize) -> Result<Shaded> {
+        self.ctx.make_current()?;
+        let mut colours = vec![[0.0f32; 4]; n];
+        let mut quarters = vec![[0u32; 4]; n];
+        if n > 0 {
+            // SAFETY: the context is current; `shade` gave both buffers 16 bytes per
+            // point for these `n` points, and the vectors have room for them.
+            unsafe {
+                gl::MemoryBarrier(gl::BUFFER_UPDATE_BARRIER_BIT);
+                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED]);
+                gl::GetBufferSubData(gl::SHADER_STORAGE_BUFFER, 0, (16 * n) as isize, colours.as_mut_ptr().cast());
+                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED_BINS]);
+                gl::GetBufferSubData(gl::SHADER_STORAGE_BUFFER, 0, (16 * n) as isize, quarters.as_mut_ptr().cast());
+                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
+            }
+        }
+        self.ctx.check_error("reading the GPU shading back")?;
+        Ok((colours, quarters))
     }
 
     /// Draws `segments` sorted segments as wide lines, with the colours `shade` wrote
@@ -1147,6 +1177,11 @@ pub struct HairPass<'c> {
     /// filter over the true picture gives. At most [`MAX_SUPERSAMPLE`], and less where the
     /// GL's size limit or the memory budget needs it.
     pub supersample: u32,
+    /// Who draws strands with width as wide lines: the GL, or on a software device
+    /// (`Auto`, the default) the CPU ([`crate::wide_lines`]), which llvmpipe's per-line
+    /// set-up makes several times quicker. Ribbons (strands wider than the wide lines
+    /// allow, or supersampled) and the seed's one-pixel lines are always the GL's.
+    pub strand_lines: crate::preview::StrandLines,
 }
 
 /// The largest [`HairPass::supersample`] used: 16 samples per pixel.
@@ -1206,6 +1241,7 @@ impl<'c> HairPass<'c> {
             near: DEFAULT_NEAR,
             cull_hidden: true,
             supersample: 1,
+            strand_lines: crate::preview::StrandLines::Auto,
         })
     }
 
@@ -1247,15 +1283,23 @@ impl<'c> HairPass<'c> {
         let strands = input.strands;
         let mut timings = HairTimings::default();
 
-        // The background first: its depth decides which segments are worth sorting.
-        let t = Instant::now();
-        if let Some(bg) = input.background {
-            // Its depths are converted along its own pixels' rays.
-            self.background.upload(bg, &Projection::new(&input.camera, w, h, self.near))?;
-        }
         let ribbons = !strands.radii.is_empty();
         // Supersampled strands are several pixels wide: ribbons, whose joints meet.
         let how = if ribbons && k == 1 { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
+        let cpu_lines = matches!(how, WidthDrawing::Lines(_))
+            && ribbons
+            && match self.strand_lines {
+                crate::preview::StrandLines::Auto => self.ctx.is_software(),
+                crate::preview::StrandLines::Gl => false,
+                crate::preview::StrandLines::Cpu => true,
+            };
+
+        // The background first (the GL draws over it; the CPU's lines take it as it is).
+        let t = Instant::now();
+        if let Some(bg) = input.background.filter(|_| !cpu_lines) {
+            // Its depths are converted along its own pixels' rays.
+            self.background.upload(bg, &Projection::new(&input.camera, w, h, self.near))?;
+        }
         timings.upload_seconds = t.elapsed().as_secs_f64();
 
         // Sort, leaving out what the background hides.
@@ -1276,8 +1320,13 @@ impl<'c> HairPass<'c> {
         // Upload: strands with radii are ribbons that read the points and the order
         // directly; without, the seed's index pairs for GL_LINES.
         let t = Instant::now();
-        if ribbons {
-            self.ribbons.upload_strands(strands, &order, how)?;
+        if cpu_lines {
+            // Only what the GPU shading reads.
+            if strands.gpu.is_some() {
+                self.ribbons.upload_strands(strands, &order, None)?;
+            }
+        } else if ribbons {
+            self.ribbons.upload_strands(strands, &order, Some(how))?;
         } else {
             self.lines.upload_vertices(&strands.points, &strands.colours)?;
             let indices: Vec<u32> = order.par_iter().flat_map_iter(|&i| [i, i + 1]).collect();
@@ -1286,6 +1335,38 @@ impl<'c> HairPass<'c> {
         timings.segments = order.len() as u64;
         self.ctx.finish()?;
         timings.upload_seconds += t.elapsed().as_secs_f64();
+
+        if cpu_lines {
+            let WidthDrawing::Lines(line_width) = how else { unreachable!("cpu_lines needs wide lines") };
+            let t = Instant::now();
+            let shaded = match &strands.gpu {
+                Some(_) => {
+                    self.ribbons.shade(strands, &order)?;
+                    let shaded = self.ribbons.read_shaded(strands.points.len())?;
+                    timings.shade_seconds = t.elapsed().as_secs_f64();
+                    Some(shaded)
+                }
+                None => None,
+            };
+            let t = Instant::now();
+            let (colours, quarters) = match &shaded {
+                Some((c, q)) => (c.as_slice(), Some(q.as_slice())),
+                None => (strands.colours.as_slice(), None),
+            };
+            let image = crate::wide_lines::WideLines {
+                projection: &projection,
+                points: &strands.points,
+                radii: &strands.radii,
+                colours,
+                quarters,
+                order: &order,
+                line_width,
+                opaque: !self.blend,
+            }
+            .draw(input.background)?;
+            timings.draw_seconds = t.elapsed().as_secs_f64();
+            return Ok(HairOutput { image, timings });
+        }
 
         // Draw.
         let t = Instant::now();

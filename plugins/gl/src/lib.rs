@@ -66,6 +66,7 @@ pub mod hair;
 pub mod preview;
 pub mod projection;
 mod strand_raster;
+mod wide_lines;
 
 pub use context::{thread_context, Framebuffer, GlContext, BACKEND, INSTALL_HINT};
 pub use fibre::FibreShader;
@@ -86,7 +87,7 @@ impl Plugin for GlPlugin {
     fn build(&self, registry: &mut Registry) -> Result<()> {
         registry.register_renderer(PreviewRenderer::default())?;
         registry.register_strand_shader(FibreShader)?;
-        registry.register_strand_compositor(GlCompositor)
+        registry.register_strand_compositor(GlCompositor::default())
     }
 }
 
@@ -94,8 +95,27 @@ impl Plugin for GlPlugin {
 /// headless context ([`context::thread_context`]; a GL context lives on one thread, and a
 /// call may come from any), the background loaded into the framebuffer, sorted segments
 /// blended over it, the result read back.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct GlCompositor;
+///
+/// Its parameter `strand_lines` says who draws strands that fit wide lines: `"gl"`,
+/// `"cpu"` ([`wide_lines`]: set up in parallel and blended band by band) or `"auto"`
+/// (the CPU where the device is llvmpipe, whose per-line set-up on one thread made the
+/// face demo's 325,000 lines cost 415–515 ms; the GL on a GPU).
+#[derive(Debug, Clone)]
+pub struct GlCompositor {
+    specs: Vec<grsh_engine::ParamSpec>,
+}
+
+impl Default for GlCompositor {
+    fn default() -> Self {
+        GlCompositor {
+            specs: vec![grsh_engine::ParamSpec::optional(
+                "strand_lines",
+                grsh_engine::ParamValue::Text("auto".into()),
+                "who draws the hair's lines: \"gl\" (GL_LINES), \"cpu\" (set up and blended on the CPU's cores, band by band) or \"auto\" (the CPU where the GL device is the llvmpipe software rasteriser, which sets up each line on one thread; the GL on a GPU)",
+            )],
+        }
+    }
+}
 
 impl StrandCompositor for GlCompositor {
     fn name(&self) -> &str {
@@ -113,12 +133,18 @@ impl StrandCompositor for GlCompositor {
         Some(hair::REACH)
     }
 
+    fn params(&self) -> &[grsh_engine::ParamSpec] {
+        &self.specs
+    }
+
     fn composite(&self, job: &CompositeJob<'_>) -> Result<CompositeOutput> {
+        let strand_lines = preview::StrandLines::from_param(job.params)?;
         let started = std::time::Instant::now();
         let ctx = context::thread_context()?;
         let context_seconds = started.elapsed().as_secs_f64();
         let mut pass = HairPass::new(ctx)?;
         pass.blend = job.blend;
+        pass.strand_lines = strand_lines;
         // The largest square grid within the frame's samples, as the ray tracer's.
         pass.supersample = (f64::from(job.samples.max(1)).sqrt().floor() as u32).max(1);
         let out = pass.render(&HairInput {

@@ -9,7 +9,7 @@ use std::time::Instant;
 use grsh_engine::glam::{DMat3, DMat4, Mat3, Vec3};
 use grsh_engine::{
     CurveSet, EngineError, Geometry, Image, ParamSpec, ParamValue, RenderContext, RenderJob, RenderOutput, RenderStats,
-    Renderer, Result, TriangleMesh,
+    Renderer, Result, StageParams, TriangleMesh,
 };
 
 use crate::context::{Buffers, Framebuffer, GlContext, Program};
@@ -452,6 +452,17 @@ pub enum StrandLines {
 impl StrandLines {
     pub const NAMES: [&'static str; 3] = ["auto", "gl", "cpu"];
 
+    /// The stage parameter `strand_lines`, or an error naming the choices.
+    pub fn from_param(params: &StageParams) -> Result<StrandLines> {
+        let name = params.text("strand_lines")?;
+        StrandLines::from_name(name).ok_or_else(|| {
+            EngineError::Param(format!(
+                "`strand_lines` must be one of {}, got {name:?}",
+                StrandLines::NAMES.map(|n| format!("\"{n}\"")).join(", ")
+            ))
+        })
+    }
+
     pub fn from_name(name: &str) -> Option<StrandLines> {
         match name {
             "auto" => Some(StrandLines::Auto),
@@ -476,13 +487,7 @@ impl Renderer for PreviewRenderer {
 
     fn render(&self, job: &RenderJob<'_>, rctx: &RenderContext<'_>) -> Result<RenderOutput> {
         job.camera.validate().map_err(EngineError::InvalidScene)?;
-        let name = rctx.params.text("strand_lines")?;
-        let strands = StrandLines::from_name(name).ok_or_else(|| {
-            EngineError::Param(format!(
-                "`strand_lines` must be one of {}, got {name:?}",
-                StrandLines::NAMES.map(|n| format!("\"{n}\"")).join(", ")
-            ))
-        })?;
+        let strands = StrandLines::from_param(rctx.params)?;
         // Fails early, with the engine's message, for sizes no image can have.
         Image::try_new(job.width, job.height)?;
         let build_start = Instant::now();

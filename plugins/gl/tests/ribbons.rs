@@ -8,7 +8,7 @@ use grsh_engine::glam::{DVec3, Vec3};
 use grsh_engine::{
     transmittance_byte, GpuStrandShading, HairMaterial, LightSample, PointLight, StrandPoint, StrandShader,
 };
-use grsh_gl::{FibreShader, GlContext, HairInput, HairOutput, HairPass, HairStrands};
+use grsh_gl::{FibreShader, GlContext, HairInput, HairOutput, HairPass, HairStrands, StrandLines};
 
 const W: u32 = 65;
 const H: u32 = 41;
@@ -298,5 +298,100 @@ fn supersampling_counts_strands_side_by_side_in_a_pixel_once() {
     assert!((sums[0] - 0.75).abs() < 0.06, "one sample: the pair covers {} of the row, not about 3/4", sums[0]);
     for (k, s) in [(2, sums[1]), (4, sums[2])] {
         assert!((s - 1.0).abs() < 0.06, "supersample {k}: the pair covers {s} of the row, not about 1");
+    }
+}
+
+/// A lock of random strands, one to two pixels wide and shaded on the GPU with the fibre
+/// model, in front of, around and behind a ray-cast sphere: the wide lines set up and
+/// blended on the CPU (what llvmpipe gets by default) are the GL's but for its half-float
+/// blending and its rounding at the lines' ends and edges, the sphere hides the same
+/// strands, and the seed's opaque strands (`blend` off, depth written) agree as well.
+/// Compared as the sRGB bytes a file of the frame holds.
+#[test]
+fn wide_lines_drawn_on_the_cpu_are_the_gl_s() {
+    let ctx = common::context();
+    let (w, h) = (160u32, 120u32);
+    let camera = common::camera(40.0);
+    let background = common::sphere_image(&camera, w, h, Vec3::new(0.5, 0.0, -10.0), 2.0);
+    let mut seed = 11u64;
+    let mut rnd = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let material = HairMaterial {
+        pigment: grsh_engine::Pigment::Melanin { eumelanin: 0.3, pheomelanin: 0.8 },
+        ..HairMaterial::default()
+    };
+    let params = FibreParams::new(Some(&material), Vec3::ONE);
+    let sigma = params.sigma_a;
+    let mut s = HairStrands::new();
+    let mut point_material = Vec::new();
+    // A pixel is about 0.061 units wide at depth 10. The strands wander, mostly down,
+    // and now and then sideways (x-major segments).
+    for k in 0..500 {
+        let mut p = Vec3::new(4.0 * rnd(), 3.0 * rnd(), -10.0 + 3.0 * rnd());
+        let sideways = if k % 5 == 0 { 0.4 } else { 0.1 };
+        let mut pts = Vec::new();
+        for _ in 0..9 {
+            pts.push(p);
+            p += Vec3::new(sideways * rnd(), -0.25, 0.15 * rnd());
+        }
+        s.push_strand_uniform(&pts, [sigma.x, sigma.y, sigma.z, 0.8]);
+        let r = 0.03 + 0.01 * (rnd() + 1.0);
+        s.radii.extend((0..9).map(|k| r * (1.0 - k as f32 / 12.0)));
+        point_material.extend((0..9).map(|k| if k == 8 { 1u32 << 31 } else { 0 }));
+    }
+    let n = s.points.len();
+    s.gpu = Some(GpuStrandShading {
+        model: "fibre".into(),
+        eye: Vec3::ZERO,
+        ambient: Vec3::splat(0.1),
+        lights: vec![PointLight {
+            position: DVec3::new(3.0, 6.0, -4.0),
+            colour: Vec3::splat(200.0),
+            falloff: [0.0, 0.0, 1.0],
+        }],
+        materials: vec![params],
+        point_material,
+        transmittance: vec![[transmittance_byte(0.7), 0, 0, 0]; n],
+    });
+    let srgb = |c: Vec3| [c.x, c.y, c.z].map(grsh_engine::image::srgb_u8);
+    for blend in [true, false] {
+        let render = |lines: StrandLines| {
+            let mut pass = HairPass::new(&ctx).unwrap();
+            pass.blend = blend;
+            pass.strand_lines = lines;
+            let input = HairInput { camera, width: w, height: h, strands: &s, background: Some(&background) };
+            pass.render(&input).unwrap().image
+        };
+        let (gl, cpu) = (render(StrandLines::Gl), render(StrandLines::Cpu));
+        let n = gl.colour.len();
+        let levels: Vec<u8> = (0..n)
+            .map(|i| {
+                let (a, b) = (srgb(gl.colour[i]), srgb(cpu.colour[i]));
+                (0..3).map(|k| a[k].abs_diff(b[k])).max().unwrap_or(0)
+            })
+            .collect();
+        let hair = (0..n).filter(|&i| srgb(gl.colour[i]) != srgb(background.colour[i])).count();
+        assert!(hair > n / 3, "blend {blend}: the strands cover {hair} pixels of {n}");
+        let mean = levels.iter().map(|&l| f64::from(l)).sum::<f64>() / n as f64;
+        let within = |l: u8| levels.iter().filter(|&&d| d <= l).count();
+        // A level here and there is the GL's half-float framebuffer (the background
+        // itself comes back a level off in places); more is where the two rasterisers
+        // round a line's edge or end apart.
+        assert!(mean < 0.3, "blend {blend}: the bytes differ by {mean} levels on average");
+        assert!(within(1) * 1000 >= n * 995, "blend {blend}: {} of {n} pixels within a level", within(1));
+        // The sphere hides the same strands: over it the two agree as well.
+        let over: Vec<usize> = (0..n).filter(|&i| background.depth[i] < 9.0).collect();
+        let over_mean = over.iter().map(|&i| f64::from(levels[i])).sum::<f64>() / over.len() as f64;
+        assert!(over.len() > 1000 && over_mean < 0.3, "blend {blend}: over the sphere the bytes differ by {over_mean}");
+        // Depth: the background's where blending (no depth writes), the strands' too where opaque.
+        let same_depth = (0..gl.depth.len())
+            .filter(|&i| {
+                let (a, b) = (gl.depth[i], cpu.depth[i]);
+                a == b || (a - b).abs() <= 1e-3 * a.abs()
+            })
+            .count();
+        assert!(same_depth * 100 >= gl.depth.len() * 98, "blend {blend}: {same_depth} depths agree");
     }
 }

@@ -1,0 +1,536 @@
+//! The hair pass's sorted, blended, anti-aliased strands drawn on the CPU, for when the
+//! GL device is itself the CPU (Mesa's llvmpipe).
+//!
+//! Why: llvmpipe sets up each line on one thread, and the Hair Lighting frame of the face
+//! demo draws some 373,000 wide lines (18.6 million fragments) back to front: the draw
+//! took 415–515 ms of a 1.1–1.4 s frame on two cores. Here the lines are set up in
+//! parallel, sorted into bands of rows (stably, so each band keeps the back-to-front
+//! order) and each band is blended by one task into its own rows: the result does not
+//! depend on the number of threads. On a GPU the pass draws `GL_LINES`.
+//!
+//! What it draws is what the wide-line program (`AA_LINE_VS`/`AA_LINE_FS` in `hair.rs`)
+//! draws, up to the GL's rounding: each segment from point `i` to `i + 1` covers a
+//! parallelogram `line_width` pixels across its minor axis (the GL's wide line, its ends
+//! by the diamond-exit rule), its
+//! flat values (the screen normal, the origin, which way the fibre's across offset grows,
+//! the fibre's colour per quarter of its width) from point `i + 1` (the last vertex
+//! provokes), its half width and colour interpolated along it (linearly on screen, where
+//! the GL interpolates colour with perspective), each fragment's coverage the overlap of
+//! the pixel's box with the strand (`covered`) and its colour the part of the fibre it
+//! sees (`seen_part`), blended `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` in `f32` (the GL's
+//! framebuffer holds half floats) where it is nearer than the background. Opaque strands
+//! (the seed's `NO_PIXEL_BLEND`) also write their depth.
+
+use grsh_engine::glam::{Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
+use grsh_engine::{Image, Result};
+use rayon::prelude::*;
+
+use crate::projection::Projection;
+
+/// Rows per band: one task blends a band's segments into its rows, whose colour and depth
+/// (32 rows of 760 pixels: 380 KiB) stay in the core's cache meanwhile.
+const BAND_ROWS: usize = 16;
+
+/// How many segments ahead of the one being blended a band asks the memory for.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Asks for the cache lines of `value` to be loaded, without waiting for them (a hint: it
+/// changes no result).
+#[inline(always)]
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p = (value as *const T).cast::<i8>();
+        for offset in (0..size_of::<T>()).step_by(64) {
+            // SAFETY: a prefetch reads nothing and cannot fault; the addresses lie within
+            // `value`, and SSE (which has the instruction) is part of every x86-64 CPU.
+            unsafe { _mm_prefetch(p.wrapping_add(offset), _MM_HINT_T0) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
+
+/// Segments set up per parallel task.
+const SEGMENTS_PER_TASK: usize = 2048;
+
+/// What to draw and how.
+pub(crate) struct WideLines<'a> {
+    pub projection: &'a Projection,
+    pub points: &'a [Vec3],
+    pub radii: &'a [f32],
+    /// Colour and alpha per point: the GPU fibre model's average across the fibre, or the
+    /// strands' own colours.
+    pub colours: &'a [[f32; 4]],
+    /// The fibre model's colour per quarter of the fibre's width over its average, packed
+    /// as `pack_quarter` packs them (`fibre.rs`), per point; `None` for colours the same
+    /// across the fibre.
+    pub quarters: Option<&'a [[u32; 4]]>,
+    /// The segments' first points, back to front.
+    pub order: &'a [u32],
+    /// The GL line width the wide-line program would be drawn with, in pixels.
+    pub line_width: f32,
+    /// Opaque strands: alpha one, depth written.
+    pub opaque: bool,
+}
+
+/// A segment set up for stepping along its major axis: step `k` (a column for an x-major
+/// segment, a row otherwise) lies at `c = k + 0.5 − a0` from the start, where the centre
+/// line is at `b0 + c·slope` across and the depth, half width and colour are their start
+/// values plus `c` times their slopes.
+#[derive(Clone, Copy, Debug)]
+struct Segment {
+    x_major: bool,
+    a0: f32,
+    b0: f32,
+    slope: f32,
+    depth0: f32,
+    depth_slope: f32,
+    half0: f32,
+    half_slope: f32,
+    colour0: Vec4,
+    colour_slope: Vec4,
+    origin: Vec2,
+    normal: Vec2,
+    inv_minor: f32,
+    hsign: f32,
+    quarters: [u32; 4],
+    first: i32,
+    last: i32,
+    row_min: i32,
+    row_max: i32,
+}
+
+/// `x.floor()` as an integer, without libm's `floorf` (see `strand_raster.rs`); for
+/// coordinates kept within ±1e7.
+fn floor(x: f32) -> i32 {
+    let i = x as i32;
+    i - i32::from((i as f32) > x)
+}
+
+fn ceil(x: f32) -> i32 {
+    let i = x as i32;
+    i + i32::from((i as f32) < x)
+}
+
+/// The GLSL `unpack_quarter` of `fibre.rs`: three 10-bit ratios in 1/256ths.
+fn unpack_quarter(q: u32) -> Vec3 {
+    Vec3::new((q & 1023) as f32, ((q >> 10) & 1023) as f32, ((q >> 20) & 1023) as f32) * (1.0 / 256.0)
+}
+
+/// `covered` of `hair.rs`'s `COVERAGE`: the overlap of the pixel's box across the line
+/// with a strand `half_width` each side of a centre `d` away.
+#[inline(always)]
+fn covered(d: f32, half_width: f32) -> f32 {
+    ((d + half_width).min(0.5) - (d - half_width).max(-0.5)).clamp(0.0, 1.0)
+}
+
+/// The fibre's four quarter colours as the columns of a matrix, so that [`seen_part`]
+/// weighs them in a few vector operations.
+#[derive(Clone, Copy)]
+struct Quarters {
+    colours: Mat4,
+    mean: Vec3,
+}
+
+impl Quarters {
+    fn new(packed: [u32; 4]) -> Quarters {
+        let [a, b, c, d] = packed.map(|q| unpack_quarter(q).extend(0.0));
+        Quarters { colours: Mat4::from_cols(a, b, c, d), mean: 0.25 * (a + b + c + d).xyz() }
+    }
+}
+
+/// The quarters' edges in the across offset h: each quarter from `LOWER` to `UPPER`.
+const LOWER: Vec4 = Vec4::new(-1.0, -0.5, 0.0, 0.5);
+const UPPER: Vec4 = Vec4::new(-0.5, 0.0, 0.5, 1.0);
+
+/// `seen_part` of `hair.rs`'s `COVERAGE`: the colour of the part of the fibre the pixel
+/// covers over the fibre's average, each quarter weighed by its overlap with the part
+/// seen; `inv` is one over the half width (at least 1e-6).
+#[inline(always)]
+fn seen_part(d: f32, inv: f32, sign: f32, q: &Quarters) -> Vec3 {
+    let a = ((d - 0.5) * inv).clamp(-1.0, 1.0) * sign;
+    let b = ((d + 0.5) * inv).clamp(-1.0, 1.0) * sign;
+    let (lo, hi) = (a.min(b), a.max(b));
+    let w = (Vec4::splat(hi).min(UPPER) - Vec4::splat(lo).max(LOWER)).max(Vec4::ZERO);
+    let total = hi - lo;
+    if total > 1e-6 {
+        (q.colours * w).xyz() / total
+    } else {
+        q.mean
+    }
+}
+
+/// `across_sign` of `hair.rs`'s `HSIGN`: whether the fibre's across offset grows along the
+/// screen normal (+1) or against it (−1).
+#[allow(clippy::too_many_arguments)]
+fn across_sign(m: &Mat4, eye: Vec3, viewport: Vec2, p0: Vec3, p1: Vec3, radius: f32, c1: Vec4, normal: Vec2) -> f32 {
+    let side = (p1 - p0).cross(eye - p1);
+    let len = side.length();
+    if len < 1e-12 || c1.w <= 1e-6 {
+        return 1.0;
+    }
+    let q = p1 + side / len * radius.max(1e-4 * (eye - p1).length());
+    let cq = *m * q.extend(1.0);
+    if cq.w <= 1e-6 {
+        return 1.0;
+    }
+    let s = (cq.xy() / cq.w - c1.xy() / c1.w) * viewport;
+    if s.dot(normal) >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+impl WideLines<'_> {
+    /// Segment `i` (points `i` and `i + 1`) set up, or `None` where nothing of it lies in
+    /// front of the near plane, on the image, or is finite.
+    fn segment(&self, i: usize, m: &Mat4, eye: Vec3, size: Vec2, pixels_per_unit: f32) -> Option<Segment> {
+        let (p0, p1) = (*self.points.get(i)?, *self.points.get(i + 1)?);
+        let (r0, r1) = (*self.radii.get(i)?, *self.radii.get(i + 1)?);
+        let (k0, k1) = (Vec4::from_array(*self.colours.get(i)?), Vec4::from_array(*self.colours.get(i + 1)?));
+        let quarters = match self.quarters {
+            Some(q) => *q.get(i + 1)?,
+            None => [0; 4],
+        };
+        let near = self.projection.near;
+        let (mut a, mut b) = (*m * p0.extend(1.0), *m * p1.extend(1.0));
+        let (mut ra, mut rb, mut ka, mut kb) = (r0, r1, k0, k1);
+        // The direction's sign as the GL takes it, before the near plane cuts the segment.
+        let c1 = b;
+        if !(a.is_finite() && b.is_finite()) || (a.w < near && b.w < near) {
+            return None;
+        }
+        if a.w < near || b.w < near {
+            let t = (near - a.w) / (b.w - a.w);
+            let cut = a.lerp(b, t);
+            let (rc, kc) = (r0 + (r1 - r0) * t, k0.lerp(k1, t));
+            if a.w < near {
+                (a, ra, ka) = (cut, rc, kc);
+            } else {
+                (b, rb, kb) = (cut, rc, kc);
+            }
+        }
+        let screen = |p: Vec4| (p.xy() / p.w + 1.0) * 0.5 * size;
+        let (sa, sb) = (screen(a), screen(b));
+        if !(sa.abs().max_element() < 1e7 && sb.abs().max_element() < 1e7) {
+            return None;
+        }
+        let d = sb - sa;
+        let len = d.length();
+        let dir = if len > 1e-6 { d / len } else { Vec2::X };
+        let normal = Vec2::new(-dir.y, dir.x);
+        let x_major = d.x.abs() >= d.y.abs();
+        let major = usize::from(!x_major);
+        let da = sb[major] - sa[major];
+        if da == 0.0 {
+            return None;
+        }
+        let (a0, a1) = (sa[major], sb[major]);
+        let major_size = if x_major { size.x } else { size.y } as i32;
+        // The GL's diamond-exit rule: a pixel along the line is drawn where the line
+        // leaves the diamond about the pixel's centre, which lies 0.5 − e on from the
+        // centre along the major axis for a line passing e off it across. So each end's
+        // steps start (and stop) 0.5 − e early, with e the end's own offset: measured
+        // against llvmpipe's wide lines, this gives the same pixels at the strands' roots
+        // and tips, where steps taken at the ends themselves left 2 % of a lock's pixels
+        // 8 or more levels off.
+        let early = |b: f32| (0.5 - (b - (floor(b) as f32 + 0.5)).abs()).copysign(da);
+        let (e0, e1) = (early(sa[1 - major]), early(sb[1 - major]));
+        let (lo, hi) = ((a0 - e0).min(a1 - e1), (a0 - e0).max(a1 - e1));
+        // Pixel centres from the lower end (included) to the upper (left out), as moved.
+        let first = ceil(lo - 0.5).max(0);
+        let last = (ceil(hi - 0.5) - 1).min(major_size - 1);
+        if first > last {
+            return None;
+        }
+        let half_w = 0.5 * self.line_width;
+        let (row_min, row_max) = if x_major {
+            (floor(sa.y.min(sb.y) - half_w - 1.0).max(0), ceil(sa.y.max(sb.y) + half_w + 1.0).min(size.y as i32 - 1))
+        } else {
+            (first, last)
+        };
+        if row_min > row_max {
+            return None;
+        }
+        let half = |r: f32, w: f32| if w > 1e-6 { r * pixels_per_unit / w } else { 0.0 };
+        let (ha, hb) = (half(ra, a.w), half(rb, b.w));
+        let (ka, kb) = if self.opaque { (ka.xyz().extend(1.0), kb.xyz().extend(1.0)) } else { (ka, kb) };
+        let inv_da = 1.0 / da;
+        let hsign = if self.quarters.is_some() { across_sign(m, eye, size, p0, p1, r1, c1, normal) } else { 1.0 };
+        Some(Segment {
+            x_major,
+            a0,
+            b0: sa[1 - major],
+            slope: d[1 - major] * inv_da,
+            depth0: near / a.w,
+            depth_slope: (near / b.w - near / a.w) * inv_da,
+            half0: ha,
+            half_slope: (hb - ha) * inv_da,
+            colour0: ka,
+            colour_slope: (kb - ka) * inv_da,
+            origin: sb,
+            normal,
+            inv_minor: 1.0 / normal.x.abs().max(normal.y.abs()),
+            hsign,
+            quarters,
+            first,
+            last,
+            row_min,
+            row_max,
+        })
+    }
+
+    /// Blends the segments over `background` (colour, and depth along each pixel's ray;
+    /// black and infinitely far without one) into a new image.
+    pub fn draw(&self, background: Option<&Image>) -> Result<Image> {
+        let p = self.projection;
+        let (w, h) = (p.width as usize, p.height as usize);
+        let size = Vec2::new(w as f32, h as f32);
+        let m = p.clip_from_world();
+        let eye = p.eye();
+        let ppu = p.pixels_per_unit();
+
+        // Colour and window depth per pixel, in the GL's row order (row 0 the bottom).
+        let mut pixels = vec![[0.0f32; 4]; w * h];
+        if let Some(bg) = background {
+            let mut window = vec![0.0f32; w * h];
+            p.window_depths(&bg.depth, &mut window);
+            pixels.par_chunks_mut(w).enumerate().for_each(|(gl_row, row)| {
+                let y = h - 1 - gl_row;
+                for (x, px) in row.iter_mut().enumerate() {
+                    let c = bg.colour[y * w + x];
+                    *px = [c.x, c.y, c.z, window[y * w + x]];
+                }
+            });
+        }
+
+        // Set up, in the order given; then each band's segments, in that order.
+        let segments: Vec<Segment> = self
+            .order
+            .par_chunks(SEGMENTS_PER_TASK)
+            .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| self.segment(i as usize, &m, eye, size, ppu)))
+            .collect();
+        let bands = h.div_ceil(BAND_ROWS);
+        let mut starts = vec![0usize; bands + 1];
+        for s in &segments {
+            for count in &mut starts[s.row_min as usize / BAND_ROWS + 1..=s.row_max as usize / BAND_ROWS + 1] {
+                *count += 1;
+            }
+        }
+        for b in 0..bands {
+            starts[b + 1] += starts[b];
+        }
+        let mut fill = starts.clone();
+        let mut binned = vec![0u32; starts[bands]];
+        for (i, s) in segments.iter().enumerate() {
+            for next in &mut fill[s.row_min as usize / BAND_ROWS..=s.row_max as usize / BAND_ROWS] {
+                binned[*next] = i as u32;
+                *next += 1;
+            }
+        }
+        let shaded = self.quarters.is_some();
+        let line_width = self.line_width;
+        let opaque = self.opaque;
+        pixels.par_chunks_mut(BAND_ROWS * w).enumerate().for_each(|(band, rows)| {
+            let row0 = (band * BAND_ROWS) as i32;
+            let row1 = row0 + (rows.len() / w) as i32;
+            let list = &binned[starts[band]..starts[band + 1]];
+            for (j, &i) in list.iter().enumerate() {
+                // A band's segments lie all over the list (it is in depth order): ask for
+                // one a few ahead now, or each costs a wait on memory (a seventh of the
+                // face demo's blending time).
+                if let Some(&ahead) = list.get(j + PREFETCH_AHEAD) {
+                    prefetch(&segments[ahead as usize]);
+                }
+                draw_segment(&segments[i as usize], rows, w, row0, row1, line_width, shaded, opaque);
+            }
+        });
+
+        let mut image = Image::try_new(p.width, p.height)?;
+        image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w)).enumerate().for_each(
+            |(y, (colour, depth))| {
+                let row = &pixels[(h - 1 - y) * w..(h - y) * w];
+                for (x, px) in row.iter().enumerate() {
+                    colour[x] = Vec3::new(px[0], px[1], px[2]);
+                    depth[x] = p.engine_depth(px[3], x as u32, y as u32);
+                }
+            },
+        );
+        Ok(image)
+    }
+}
+
+/// Blends the fragments of `s` in rows `row0 .. row1`, whose pixels `rows` holds.
+#[allow(clippy::too_many_arguments)]
+fn draw_segment(
+    s: &Segment,
+    rows: &mut [[f32; 4]],
+    w: usize,
+    row0: i32,
+    row1: i32,
+    line_width: f32,
+    shaded: bool,
+    opaque: bool,
+) {
+    match (s.x_major, shaded) {
+        (true, true) => steps::<true, true>(s, rows, w, row0, row1, line_width, opaque),
+        (true, false) => steps::<true, false>(s, rows, w, row0, row1, line_width, opaque),
+        (false, true) => steps::<false, true>(s, rows, w, row0, row1, line_width, opaque),
+        (false, false) => steps::<false, false>(s, rows, w, row0, row1, line_width, opaque),
+    }
+}
+
+/// [`draw_segment`] for an x-major segment (`X`: steps are columns, the wide line's
+/// fragments at a step a run of rows) or a y-major one, shaded with quarters across the
+/// fibre (`SHADED`) or not: four loops, none testing which it is. What a step's
+/// fragments share (depth, half width, colour) is found once a step, and the offset
+/// across the strand moves by a constant from one fragment to the next.
+#[inline(always)]
+fn steps<const X: bool, const SHADED: bool>(
+    s: &Segment,
+    rows: &mut [[f32; 4]],
+    w: usize,
+    row0: i32,
+    row1: i32,
+    line_width: f32,
+    opaque: bool,
+) {
+    let q = Quarters::new(s.quarters);
+    let half_line = 0.5 * line_width;
+    let (first, last) = if X { (s.first, s.last) } else { (s.first.max(row0), s.last.min(row1 - 1)) };
+    // Across the strand, per fragment along the run (a row down for X, a column along
+    // otherwise), in pixels of the minor axis.
+    let across_step = if X { s.normal.y } else { s.normal.x } * s.inv_minor;
+    for k in first..=last {
+        let c = k as f32 + 0.5 - s.a0;
+        let centre = s.b0 + c * s.slope;
+        let (lo, hi) = {
+            let lo = ceil(centre - half_line - 0.5);
+            let hi = ceil(centre + half_line - 0.5) - 1;
+            if X {
+                (lo.max(row0), hi.min(row1 - 1))
+            } else {
+                (lo.max(0), hi.min(w as i32 - 1))
+            }
+        };
+        if lo > hi {
+            continue;
+        }
+        let depth = s.depth0 + c * s.depth_slope;
+        let half_width = (s.half0 + c * s.half_slope).max(0.0) * s.inv_minor;
+        let inv_half = 1.0 / half_width.max(1e-6);
+        let colour = s.colour0 + s.colour_slope * c;
+        let (rgb, alpha) = (colour.xyz(), colour.w);
+        // The offset across at the run's first fragment. (Cutting the run to the
+        // fragments the strand covers made it slower: the runs' lengths then vary, and
+        // their loop's exit is mispredicted.)
+        let (fx, fy) = if X { (k as f32 + 0.5, lo as f32 + 0.5) } else { (lo as f32 + 0.5, k as f32 + 0.5) };
+        let mut across = ((fx - s.origin.x) * s.normal.x + (fy - s.origin.y) * s.normal.y) * s.inv_minor;
+        for m in lo..=hi {
+            let at = if X { (m - row0) as usize * w + k as usize } else { (k - row0) as usize * w + m as usize };
+            let d = across;
+            across += across_step;
+            let Some(px) = rows.get_mut(at) else { continue };
+            // Nearer than what is there (GL_GREATER); a NaN depth draws nothing.
+            if depth.partial_cmp(&px[3]) != Some(std::cmp::Ordering::Greater) {
+                continue;
+            }
+            let coverage = covered(d, half_width);
+            if coverage <= 0.0 {
+                continue;
+            }
+            let rgb = if SHADED { rgb * seen_part(d, inv_half, s.hsign, &q) } else { rgb };
+            let a = alpha * coverage;
+            px[0] = rgb.x * a + px[0] * (1.0 - a);
+            px[1] = rgb.y * a + px[1] * (1.0 - a);
+            px[2] = rgb.z * a + px[2] * (1.0 - a);
+            if opaque {
+                px[3] = depth;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use grsh_engine::glam::DVec3;
+    use grsh_engine::Camera;
+
+    #[test]
+    fn the_same_strands_give_the_same_bits_on_any_number_of_threads() {
+        let camera = Camera { eye: DVec3::ZERO, view: DVec3::new(0.0, 0.0, -1.0), up: DVec3::Y, fov_y_degrees: 40.0 };
+        let projection = Projection::new(&camera, 97, 71, 1e-3);
+        let mut seed = 3u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+        };
+        let mut points = Vec::new();
+        let mut order = Vec::new();
+        for _ in 0..300 {
+            let mut p = Vec3::new(3.0 * rnd(), 2.0 * rnd(), -8.0 + 2.0 * rnd());
+            for k in 0..8 {
+                if k < 7 {
+                    order.push(points.len() as u32);
+                }
+                points.push(p);
+                p += Vec3::new(0.3 * rnd(), 0.3 * rnd(), 0.2 * rnd());
+            }
+        }
+        // Back to front is the caller's business; any fixed order will do here.
+        order.reverse();
+        let n = points.len();
+        let radii: Vec<f32> = (0..n).map(|i| 0.02 + 0.01 * (i % 5) as f32).collect();
+        let colours: Vec<[f32; 4]> = (0..n).map(|i| [0.2 + 0.1 * (i % 7) as f32, 0.3, 0.4, 0.7]).collect();
+        let quarters: Vec<[u32; 4]> =
+            (0..n).map(|i| [256 + i as u32 % 50, 300, 200 | (256 << 10), 256 << 20]).collect();
+        let mut background = Image::try_new(97, 71).unwrap();
+        background.colour.fill(Vec3::splat(0.25));
+        for (i, d) in background.depth.iter_mut().enumerate() {
+            *d = if i % 3 == 0 { 7.5 } else { f32::INFINITY };
+        }
+        let draw = |threads: usize, opaque: bool| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let lines = WideLines {
+                projection: &projection,
+                points: &points,
+                radii: &radii,
+                colours: &colours,
+                quarters: Some(&quarters),
+                order: &order,
+                line_width: 4.0,
+                opaque,
+            };
+            pool.install(|| lines.draw(Some(&background))).unwrap()
+        };
+        for opaque in [false, true] {
+            let one = draw(1, opaque);
+            assert!(one.colour.iter().filter(|c| (**c - Vec3::splat(0.25)).length() > 0.01).count() > 1000);
+            for threads in [2, 5] {
+                let other = draw(threads, opaque);
+                assert!(
+                    one.colour == other.colour
+                        && one.depth.iter().zip(&other.depth).all(|(a, b)| a.to_bits() == b.to_bits())
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn seen_part_weighs_the_quarters_the_pixel_covers() {
+        // Quarters 1, 2, 3, 4 (red): a pixel seeing the whole fibre gets their mean; one
+        // seeing only the h > 0 half, the mean of the upper two.
+        let pack = |r: f32| (r * 256.0) as u32;
+        let q = Quarters::new([pack(1.0), pack(2.0), pack(3.0), pack(3.5)]);
+        assert!((seen_part(0.0, 1.0 / 0.25, 1.0, &q).x - 9.5 / 4.0).abs() < 1e-5);
+        // Half width 1 pixel, the pixel's box from 0 to 1: h from 0 to 1.
+        assert!((seen_part(0.5, 1.0, 1.0, &q).x - 3.25).abs() < 1e-5);
+        assert!((seen_part(0.5, 1.0, -1.0, &q).x - 1.5).abs() < 1e-5);
+        assert_eq!(covered(0.0, 0.25), 0.5);
+        assert_eq!(covered(2.0, 0.25), 0.0);
+    }
+}
