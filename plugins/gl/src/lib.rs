@@ -75,6 +75,12 @@ pub use preview::{PreviewRenderer, StrandLines};
 
 use grsh_engine::{CompositeJob, CompositeOutput, Plugin, Registry, Result, StrandCompositor};
 
+thread_local! {
+    /// The hair pass of this thread's context, kept between frames (see
+    /// [`GlCompositor::composite`]).
+    static HAIR_PASS: std::cell::RefCell<Option<HairPass<'static>>> = const { std::cell::RefCell::new(None) };
+}
+
 /// Registers [`PreviewRenderer`] (`"gl-preview"`), [`GlCompositor`] (`"gl-hair"`) and the
 /// strand shader it runs on the GPU, [`FibreShader`] (`"fibre"`).
 #[derive(Debug, Default)]
@@ -141,31 +147,41 @@ impl StrandCompositor for GlCompositor {
         let strand_lines = preview::StrandLines::from_param(job.params)?;
         let started = std::time::Instant::now();
         let ctx = context::thread_context()?;
-        let context_seconds = started.elapsed().as_secs_f64();
-        let mut pass = HairPass::new(ctx)?;
-        pass.blend = job.blend;
-        pass.strand_lines = strand_lines;
-        // The largest square grid within the frame's samples, as the ray tracer's.
-        pass.supersample = (f64::from(job.samples.max(1)).sqrt().floor() as u32).max(1);
-        let out = pass.render(&HairInput {
-            camera: job.camera,
-            width: job.background.width,
-            height: job.background.height,
-            strands: job.strands,
-            background: Some(job.background),
-        })?;
-        let t = out.timings;
-        Ok(CompositeOutput {
-            image: out.image,
-            timings: vec![
-                ("gl context", context_seconds),
-                ("sort", t.sort_seconds),
-                ("upload", t.upload_seconds),
-                ("gpu shading", t.shade_seconds),
-                ("draw", t.draw_seconds),
-                ("readback", t.readback_seconds),
-            ],
-            segments: t.segments,
+        // The pass, its programs and its framebuffer are kept on the thread from one
+        // frame to the next, as the preview keeps its state: made afresh, each frame
+        // compiled its seven programs again, and llvmpipe compiles a program's machine
+        // code when it is first used.
+        HAIR_PASS.with(|cell| {
+            let mut slot = cell.borrow_mut();
+            if slot.is_none() {
+                *slot = Some(HairPass::new(ctx)?);
+            }
+            let context_seconds = started.elapsed().as_secs_f64();
+            let pass = slot.as_mut().expect("made above");
+            pass.blend = job.blend;
+            pass.strand_lines = strand_lines;
+            // The largest square grid within the frame's samples, as the ray tracer's.
+            pass.supersample = (f64::from(job.samples.max(1)).sqrt().floor() as u32).max(1);
+            let out = pass.render(&HairInput {
+                camera: job.camera,
+                width: job.background.width,
+                height: job.background.height,
+                strands: job.strands,
+                background: Some(job.background),
+            })?;
+            let t = out.timings;
+            Ok(CompositeOutput {
+                image: out.image,
+                timings: vec![
+                    ("gl context", context_seconds),
+                    ("sort", t.sort_seconds),
+                    ("upload", t.upload_seconds),
+                    ("gpu shading", t.shade_seconds),
+                    ("draw", t.draw_seconds),
+                    ("readback", t.readback_seconds),
+                ],
+                segments: t.segments,
+            })
         })
     }
 }
