@@ -1180,7 +1180,8 @@ pub struct HairPass<'c> {
     /// Who draws strands with width as wide lines: the GL, or on a software device
     /// (`Auto`, the default) the CPU ([`crate::wide_lines`]), which llvmpipe's per-line
     /// set-up makes several times quicker. Ribbons (strands wider than the wide lines
-    /// allow, or supersampled) and the seed's one-pixel lines are always the GL's.
+    /// allow, or supersampled), the seed's one-pixel lines and frames past the memory
+    /// budget on the CPU are always the GL's.
     pub strand_lines: crate::preview::StrandLines,
 }
 
@@ -1286,13 +1287,21 @@ impl<'c> HairPass<'c> {
         let ribbons = !strands.radii.is_empty();
         // Supersampled strands are several pixels wide: ribbons, whose joints meet.
         let how = if ribbons && k == 1 { self.ribbons.choose(strands, &projection) } else { WidthDrawing::Ribbons };
+        // The CPU's lines hold every segment set up at once: a frame past the memory
+        // budget goes to the GL, which streams them.
         let cpu_lines = matches!(how, WidthDrawing::Lines(_))
             && ribbons
             && match self.strand_lines {
                 crate::preview::StrandLines::Auto => self.ctx.is_software(),
                 crate::preview::StrandLines::Gl => false,
                 crate::preview::StrandLines::Cpu => true,
-            };
+            }
+            && budget::check(
+                "",
+                crate::wide_lines::memory_bytes(strands.points.len(), strands.points.len(), fw, fh),
+                "",
+            )
+            .is_ok();
 
         // The background first (the GL draws over it; the CPU's lines take it as it is).
         let t = Instant::now();

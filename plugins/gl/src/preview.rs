@@ -418,7 +418,8 @@ fn describe(geometry: &Geometry) -> Option<MeshData> {
 /// (`"auto"`) as `GL_LINES` on a GPU and on the CPU ([`crate::strand_raster`]) where the
 /// GL device is Mesa's software rasteriser, which draws many short lines slowly (the same
 /// pixels, up to the GL's rounding, in a fifth of the time on the face demo's dragging
-/// frame); `"gl"` or `"cpu"` choose one whatever the device.
+/// frame); `"gl"` or `"cpu"` choose one whatever the device. A frame whose lines would not
+/// fit the memory budget on the CPU (they are all projected at once) is drawn by the GL.
 #[derive(Clone, Debug)]
 pub struct PreviewRenderer {
     specs: Vec<ParamSpec>,
@@ -501,7 +502,7 @@ impl Renderer for PreviewRenderer {
                 StrandLines::Auto => ctx.is_software(),
                 StrandLines::Gl => false,
                 StrandLines::Cpu => true,
-            };
+            } && cpu_lines_fit(job);
             slot.as_mut().expect("set above").render(job, rctx, build_start, cpu)
         })
     }
@@ -509,6 +510,20 @@ impl Renderer for PreviewRenderer {
 
 thread_local! {
     static STATE: RefCell<Option<PreviewState>> = const { RefCell::new(None) };
+}
+
+/// Whether the CPU's lines for every curve instance of the job fit the memory budget:
+/// they hold each segment projected at once (and again in its bands), where `GL_LINES`
+/// stream them; a frame past the budget is drawn by the GL.
+fn cpu_lines_fit(job: &RenderJob<'_>) -> bool {
+    let mut points = 0.0;
+    for inst in &job.scene.instances {
+        if let Ok(Geometry::Curves(c)) = job.scene.prototypes[inst.prototype].geometry() {
+            points += c.points.len() as f64;
+        }
+    }
+    let pixels = f64::from(job.width) * f64::from(job.height);
+    grsh_engine::budget::check("", points * crate::strand_raster::BYTES_PER_SEGMENT + pixels * 8.0, "").is_ok()
 }
 
 /// What the preview keeps on a thread between frames.

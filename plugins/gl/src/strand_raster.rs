@@ -40,6 +40,10 @@ const SEGMENTS_PER_TASK: usize = 1024;
 /// of 760 pixels: 190 KiB) stay in the core's cache while its segments are drawn.
 const BAND_ROWS: usize = 32;
 
+/// About the bytes a segment takes while a frame is drawn: its projected line, and that
+/// line copied into the bands it touches (one or two).
+pub(crate) const BYTES_PER_SEGMENT: f64 = (size_of::<Line>() * 3) as f64;
+
 /// A frame's nearest-fragment keys, in the GL's row order (row 0 the bottom), and the
 /// segments projected for it and not yet drawn.
 #[derive(Default)]

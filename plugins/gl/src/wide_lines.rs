@@ -184,6 +184,15 @@ fn across_sign(m: &Mat4, eye: Vec3, viewport: Vec2, p0: Vec3, p1: Vec3, radius: 
     }
 }
 
+/// About how many bytes drawing `segments` segments of `points` shaded points on a
+/// `width` × `height` image takes here: the set-up segments and their bands (a segment
+/// touches a band or two), the pixels with the background's window depths, and the
+/// shading read back. The hair pass leaves frames past the memory budget to the GL.
+pub(crate) fn memory_bytes(segments: usize, points: usize, width: u32, height: u32) -> f64 {
+    let pixels = f64::from(width) * f64::from(height);
+    segments as f64 * (size_of::<Segment>() as f64 + 8.0) + pixels * 20.0 + points as f64 * 32.0
+}
+
 impl WideLines<'_> {
     /// Segment `i` (points `i` and `i + 1`) set up, or `None` where nothing of it lies in
     /// front of the near plane, on the image, or is finite.
