@@ -38,7 +38,8 @@ pub enum Suite {
     Frame,
     /// The face demo's frames (examples/face.lua, the seed's long hair, `seed_long`, so
     /// that the figures compare with earlier ones, at its window's scene size):
-    /// interactive preview frames while the head turns, Hair Lighting, Ray Trace.
+    /// interactive preview frames while the head turns, Hair Lighting, Ray Trace; the
+    /// first two also with `strand_lines = "gl"` (the hair's lines as GL_LINES), in turn.
     Face,
     /// The physically based path tracer on the Mitsuba 3 reference scenes: time and
     /// error against the references (not part of `all`).
@@ -639,12 +640,12 @@ local hair = face.grow('seed_long')
 local root, turn = face.scene(hair)
 local lights = face.lights()
 bench_stats = hair:stats()
-function bench_frame(mode, degrees)
+function bench_frame(mode, degrees, lines)
   turn:reset_transform()
   turn:rotate({0.3, 1, 0.1}, degrees)
   local density = (mode == "preview") and face.INTERACTIVE_DENSITY or 1
   return gr.frame(root, face.EYE, face.VIEW, face.UP, face.FOV, face.AMBIENT, lights,
-                  {mode = mode, density = density})
+                  {mode = mode, density = density, strand_lines = lines})
 end
 "#;
 
@@ -674,9 +675,9 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
     let strands: f64 = stats.get("strands").unwrap_or(f64::NAN);
     let segments: f64 = stats.get("segments").unwrap_or(f64::NAN);
     let make: mlua::Function = lua.globals().get("bench_frame").map_err(fail)?;
-    let frame = |mode: &str, degrees: f64| -> Result<(Arc<grsh_gr::Frame>, f64), String> {
+    let frame = |mode: &str, degrees: f64, lines: &str| -> Result<(Arc<grsh_gr::Frame>, f64), String> {
         let t = Instant::now();
-        let ud: mlua::AnyUserData = make.call((mode, degrees)).map_err(fail)?;
+        let ud: mlua::AnyUserData = make.call((mode, degrees, lines)).map_err(fail)?;
         let f = ud.borrow::<grsh_gr::LuaFrame>().map_err(fail)?.0.clone();
         Ok((f, t.elapsed().as_secs_f64()))
     };
@@ -689,56 +690,87 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
     // Interactive frames: what one step of a drag costs — the Lua callback's frame (the
     // scene snapshot), the render on the window's render thread, the 8-bit conversion the
     // texture upload needs. The first frame also uploads the scene; it is reported apart.
-    let mut first = None;
-    let mut total = Vec::new();
-    let mut renders = Vec::new();
-    let (mut snap_sum, mut convert_sum) = (0.0, 0.0);
-    let n = (runs * 6).max(12);
-    for i in 0..=n {
-        let (f, snap) = frame("preview", 3.0 * i as f64)?;
-        let t = Instant::now();
-        let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
-        let render = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        std::hint::black_box(out.image.to_rgb8());
-        let convert = t.elapsed().as_secs_f64();
-        if i == 0 {
-            first = Some(snap + render + convert);
-            continue;
-        }
-        snap_sum += snap;
-        convert_sum += convert;
-        renders.push(render);
-        total.push(snap + render + convert);
+    // The turn is drawn again with `strand_lines = "gl"` (the hair's lines as GL_LINES
+    // whatever the device), right after: not frame by frame in turn, since the preview
+    // keeps one upload of the hair per way of drawing it and switching remakes it.
+    #[derive(Default)]
+    struct Interactive {
+        first: Option<f64>,
+        total: Vec<f64>,
+        renders: Vec<f64>,
+        snap_sum: f64,
+        convert_sum: f64,
     }
-    total.sort_by(f64::total_cmp);
-    renders.sort_by(f64::total_cmp);
-    let median = total[total.len() / 2];
-    println!(
-        "interactive frame at {:.3} density (unlit): {:.1} ms best / {:.1} ms median = {:.0} fps (target ≥ 30 fps, 33 ms); \
-         render {:.1} ms median, snapshot {:.2} ms, 8-bit conversion {:.1} ms; first frame (uploads) {:.1} ms",
-        grsh_gr::DEFAULT_PREVIEW_DENSITY,
-        total[0] * 1e3,
-        median * 1e3,
-        1.0 / median,
-        renders[renders.len() / 2] * 1e3,
-        snap_sum / n as f64 * 1e3,
-        convert_sum / n as f64 * 1e3,
-        first.unwrap_or(f64::NAN) * 1e3
-    );
-
-    for (mode, label, target) in [("hair", "Hair Lighting", "≤ 0.4 s"), ("raytrace", "Ray Trace", "")] {
-        let mut times = Vec::new();
-        let mut stages = Vec::new();
-        for i in 0..runs {
-            let (f, snap) = frame(mode, 5.0 * i as f64)?;
+    let variants = ["auto", "gl"];
+    let mut interactive: Vec<Interactive> = variants.iter().map(|_| Interactive::default()).collect();
+    let n = (runs * 6).max(12);
+    for (v, lines) in interactive.iter_mut().zip(variants) {
+        for i in 0..=n {
+            let (f, snap) = frame("preview", 3.0 * i as f64, lines)?;
             let t = Instant::now();
             let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
-            times.push(snap + t.elapsed().as_secs_f64());
-            stages = out.stages;
+            let render = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            std::hint::black_box(out.image.to_rgb8());
+            let convert = t.elapsed().as_secs_f64();
+            if i == 0 {
+                v.first = Some(snap + render + convert);
+                continue;
+            }
+            v.snap_sum += snap;
+            v.convert_sum += convert;
+            v.renders.push(render);
+            v.total.push(snap + render + convert);
         }
+    }
+    for (v, lines) in interactive.iter_mut().zip(variants) {
+        v.total.sort_by(f64::total_cmp);
+        v.renders.sort_by(f64::total_cmp);
+        let median = v.total[v.total.len() / 2];
+        if lines == "auto" {
+            println!(
+                "interactive frame at {:.3} density (unlit): {:.1} ms best / {:.1} ms median = {:.0} fps (target ≥ 30 fps, 33 ms); \
+                 render {:.1} ms median, snapshot {:.2} ms, 8-bit conversion {:.1} ms; first frame (uploads) {:.1} ms",
+                grsh_gr::DEFAULT_PREVIEW_DENSITY,
+                v.total[0] * 1e3,
+                median * 1e3,
+                1.0 / median,
+                v.renders[v.renders.len() / 2] * 1e3,
+                v.snap_sum / n as f64 * 1e3,
+                v.convert_sum / n as f64 * 1e3,
+                v.first.unwrap_or(f64::NAN) * 1e3
+            );
+        } else {
+            println!(
+                "  the same with strand_lines = \"{lines}\": {:.1} ms best / {:.1} ms median = {:.0} fps",
+                v.total[0] * 1e3,
+                median * 1e3,
+                1.0 / median
+            );
+        }
+    }
+
+    // The lit frames, a run of each in turn; Hair Lighting also with GL_LINES.
+    let lit = [
+        ("hair", "Hair Lighting", "≤ 0.4 s", "auto"),
+        ("hair", "  the same with strand_lines = \"gl\"", "", "gl"),
+        ("raytrace", "Ray Trace", "", "auto"),
+    ];
+    let mut times = vec![Vec::new(); lit.len()];
+    let mut stages = vec![Vec::new(); lit.len()];
+    for i in 0..runs {
+        for (k, &(mode, _, _, lines)) in lit.iter().enumerate() {
+            let (f, snap) = frame(mode, 5.0 * i as f64, lines)?;
+            let t = Instant::now();
+            let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
+            times[k].push(snap + t.elapsed().as_secs_f64());
+            stages[k] = out.stages;
+        }
+    }
+    for (k, &(_, label, target, _)) in lit.iter().enumerate() {
+        let times = &mut times[k];
         times.sort_by(f64::total_cmp);
-        let list: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {:.0} ms", s * 1e3)).collect();
+        let list: Vec<String> = stages[k].iter().map(|(n, s)| format!("{n} {:.0} ms", s * 1e3)).collect();
         println!(
             "{label}: {:.3} s best / {:.3} s median{}; last run: {}",
             times[0],
