@@ -60,6 +60,7 @@
 //! the driver) and 2–9 ms after that; the preview and the compositor share one per thread
 //! ([`thread_context`]), and the preview keeps its uploads between frames.
 
+mod bands;
 mod context;
 pub mod fibre;
 pub mod hair;

@@ -31,6 +31,8 @@
 use grsh_engine::glam::{Mat4, Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 
+use crate::bands::{ceil, floor, sort_into_bands};
+
 /// Segments projected per parallel task.
 const SEGMENTS_PER_TASK: usize = 1024;
 
@@ -113,20 +115,6 @@ struct Line {
     /// The rows the line touches, within the image (for binning into bands).
     row_min: i32,
     row_max: i32,
-}
-
-/// `x.floor()` as an integer without the call to libm's `floorf` that the baseline
-/// x86-64 target (no SSE4.1 rounding instruction) makes; for the screen coordinates here,
-/// which [`clip_and_project`] keeps within ±1e7.
-fn floor(x: f32) -> i64 {
-    let i = x as i64;
-    i - i64::from((i as f32) > x)
-}
-
-/// `x.ceil()` as an integer, as [`floor`].
-fn ceil(x: f32) -> i64 {
-    let i = x as i64;
-    i + i64::from((i as f32) < x)
 }
 
 /// A placeholder the band sort overwrites.
@@ -263,24 +251,15 @@ impl StrandRaster {
         // list instead cost a cache miss per line and band, a third of the frame's
         // stepping time on the face demo.)
         let bands = height.div_ceil(BAND_ROWS);
-        let mut starts = vec![0usize; bands + 1];
-        for l in &self.pending {
-            for count in &mut starts[l.row_min as usize / BAND_ROWS + 1..=l.row_max as usize / BAND_ROWS + 1] {
-                *count += 1;
-            }
-        }
-        for b in 0..bands {
-            starts[b + 1] += starts[b];
-        }
-        let mut fill = starts.clone();
-        self.binned.clear();
-        self.binned.resize(starts[bands], EMPTY_LINE);
-        for l in &self.pending {
-            for next in &mut fill[l.row_min as usize / BAND_ROWS..=l.row_max as usize / BAND_ROWS] {
-                self.binned[*next] = *l;
-                *next += 1;
-            }
-        }
+        let starts = sort_into_bands(
+            &self.pending,
+            bands,
+            BAND_ROWS,
+            |l| (l.row_min, l.row_max),
+            |_, l| *l,
+            EMPTY_LINE,
+            &mut self.binned,
+        );
         let binned = &self.binned;
         self.keys.par_chunks_mut(BAND_ROWS * width).enumerate().for_each(|(band, keys)| {
             keys.fill(0);
@@ -562,14 +541,6 @@ mod tests {
         let pts = [at(1.0, 1.0, 1.0), (Vec3::new(f32::NAN, 0.0, 1.0), 0.0), at(6.0, 6.0, 1.0)];
         r.draw(&pixels(8, 8), &pts, &[5; 3], &[0, 1, 1, 2, 0, 7, 2], 1e-3);
         assert!(drawn(&mut r).is_empty());
-    }
-
-    #[test]
-    fn floor_and_ceil_are_the_standard_library_s() {
-        for x in [-3.5f32, -3.0, -2.999, -0.5, -0.0, 0.0, 1e-9, 0.5, 1.0, 2.25, 1e6 + 0.5, -1e7, 9.999e6] {
-            assert_eq!(floor(x), x.floor() as i64, "{x}");
-            assert_eq!(ceil(x), x.ceil() as i64, "{x}");
-        }
     }
 
     #[test]

@@ -25,6 +25,7 @@ use grsh_engine::glam::{Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
 use grsh_engine::{Image, Result};
 use rayon::prelude::*;
 
+use crate::bands;
 use crate::projection::Projection;
 
 /// Rows per band: one task blends a band's segments into its rows, whose colour and depth
@@ -102,16 +103,13 @@ struct Segment {
     row_max: i32,
 }
 
-/// `x.floor()` as an integer, without libm's `floorf` (see `strand_raster.rs`); for
-/// coordinates kept within ±1e7.
+/// [`bands::floor`] and [`bands::ceil`] as the `i32`s this module counts pixels in.
 fn floor(x: f32) -> i32 {
-    let i = x as i32;
-    i - i32::from((i as f32) > x)
+    bands::floor(x) as i32
 }
 
 fn ceil(x: f32) -> i32 {
-    let i = x as i32;
-    i + i32::from((i as f32) < x)
+    bands::ceil(x) as i32
 }
 
 /// The GLSL `unpack_quarter` of `fibre.rs`: three 10-bit ratios in 1/256ths.
@@ -322,24 +320,16 @@ impl WideLines<'_> {
             .par_chunks(SEGMENTS_PER_TASK)
             .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| self.segment(i as usize, &m, eye, size, ppu)))
             .collect();
-        let bands = h.div_ceil(BAND_ROWS);
-        let mut starts = vec![0usize; bands + 1];
-        for s in &segments {
-            for count in &mut starts[s.row_min as usize / BAND_ROWS + 1..=s.row_max as usize / BAND_ROWS + 1] {
-                *count += 1;
-            }
-        }
-        for b in 0..bands {
-            starts[b + 1] += starts[b];
-        }
-        let mut fill = starts.clone();
-        let mut binned = vec![0u32; starts[bands]];
-        for (i, s) in segments.iter().enumerate() {
-            for next in &mut fill[s.row_min as usize / BAND_ROWS..=s.row_max as usize / BAND_ROWS] {
-                binned[*next] = i as u32;
-                *next += 1;
-            }
-        }
+        let mut binned = Vec::new();
+        let starts = bands::sort_into_bands(
+            &segments,
+            h.div_ceil(BAND_ROWS),
+            BAND_ROWS,
+            |s| (s.row_min, s.row_max),
+            |i, _| i as u32,
+            0,
+            &mut binned,
+        );
         let shaded = self.quarters.is_some();
         let line_width = self.line_width;
         let opaque = self.opaque;
