@@ -31,17 +31,19 @@
 //! # How the maps are built
 //!
 //! For each light, every strand segment (in world space, radii scaled by the matrix's
-//! mean scale `|det|^(1/3)`) is clipped to each face it crosses and walked in
-//! screen space with one sample per texel of its projected length. Each sample carries
-//! the area the strand covers there, in texels² (projected length × projected diameter),
-//! and is **splatted bilinearly** onto the four texels whose centres surround it (a
-//! sample wider than a texel is split across its width first). Bilinear splats at one
-//! per texel sum to a constant along a line, so a strand deposits the same coverage
-//! whatever its angle to the texel grid: this is what removes the comb.
+//! mean scale `|det|^(1/3)`) is clipped to each face it crosses and stepped in screen
+//! space along its major axis, one sample at each texel centre it passes (columns for a
+//! segment nearer horizontal, rows otherwise; a strand's segments share their ends and
+//! step each centre once). Each sample carries the area of strand in its texel-wide
+//! slab, in texels² (projected diameter × length per step), and is **splatted linearly
+//! across** onto the two texels whose centres surround it, as an anti-aliased line is
+//! drawn (Wu 1991); a strand wider across than a texel is split over its extent first.
+//! Every step deposits the same whatever the strand's angle to the texel grid, and the
+//! sum across is constant: this is what removes the comb.
 //!
 //! 1. **Depth pass**: each texel keeps the nearest face-axis depth `d0` of the samples
 //!    that lie in it.
-//! 2. **Opacity pass**: each sample adds its coverage, splatted onto its four texels, to
+//! 2. **Opacity pass**: each sample adds its coverage, splatted onto its two texels, to
 //!    one of `layers` depth layers, chosen by its depth behind the `d0` of the texel it
 //!    lies in. Layer `k` spans `[b_k, b_{k+1})` behind `d0` with `b_k = t·(2^k − 1)`: the
 //!    first is `t` thick and each next one twice as thick (hair near its lit surface
@@ -52,13 +54,14 @@
 //!
 //! Coverage is accumulated as fixed-point integers (2⁻²⁰ of a texel, saturating): integer
 //! sums and minima do not depend on their order, so the maps are bit-identical for any
-//! thread count. The segments are first clipped to the faces and binned, in parallel by
-//! chunks of strands, by the band of rows (about 256 KiB of maps) their samples reach; a
-//! short part is binned as its samples, each with its texel, splat corner and weights
-//! worked out once for both passes, a long one as the part. Each band of each face is
-//! then one task that writes only its own rows of the finished maps, in both passes:
-//! there are no per-thread maps to allocate and merge, and a band's texels stay in cache
-//! while hair in strand order jumps across the face.
+//! thread count. The segments are first clipped to the faces, set up as lines and binned,
+//! in parallel by chunks of strands, by the bands of rows (about 256 KiB of maps) they
+//! reach. Each band of each face is then one task that steps its lines and writes only
+//! its own rows of the finished maps, in both passes: there are no per-thread maps to
+//! allocate and merge, and a band's texels stay in cache while hair in strand order
+//! jumps across the face. Both passes step the lines afresh: a step costs less than
+//! storing its sample and reading it back (the face demo's two lights take 5 and 8
+//! million), and the build holds no samples.
 //!
 //! # Lookup
 //!
@@ -82,7 +85,7 @@
 //! own fibre, the more so the finer the maps. The fibre's own shadow is the shading
 //! model's business (its BSDF lights the fibre's whole cross-section), so the strand's
 //! expected share of the filtered coverage, its projected diameter in texels times the
-//! tent's overlap with its own bilinear splat, is taken out of that layer. Surfaces get
+//! tent's overlap with its own linear splat across, is taken out of that layer. Surfaces get
 //! the plain lookup. A point in front of the
 //! first hair depth is lit; a point within `near` (`1e-5·(1 + |light|∞)`) of the light, a
 //! light index out of range and a face no hair reaches are lit. A fully covering layer of

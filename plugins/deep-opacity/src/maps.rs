@@ -2,7 +2,6 @@
 //! points up in them.
 
 use std::fmt;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -51,9 +50,9 @@ enum View {
 /// the strands' spacing, and the lookups at the strands' joints would see single strands'
 /// shadows as speckle. It also bounds the build's cost, one sample per texel of each
 /// strand's projected length: on the face demo's long hair (`grsh bench face`) the maps
-/// took 210 ms as cube faces, 323 ms at 2×, 489 ms at 3× and 1.5 s at 4× (where the
-/// samples overflow what the bins record, and both passes walk the segments again); the
-/// Mitsuba swatch (`tests/pbr_reference.rs`, 16 samples) was 0.242, 0.236 and 0.233 from
+/// took 210 ms as cube faces, 323 ms at 2×, 489 ms at 3× and 1.5 s at 4× when they were
+/// built from recorded bilinear samples (about 200 ms at 3× since the lines are stepped
+/// in each pass); the Mitsuba swatch (`tests/pbr_reference.rs`, 16 samples) was 0.242, 0.236 and 0.233 from
 /// the reference at 2×, 3× and 4×.
 const MAX_ZOOM: f32 = 3.0;
 
@@ -248,90 +247,168 @@ impl Raster {
         }
     }
 
-    /// Walks a segment inside a face (clip coordinates) with one sample per texel of its
-    /// projected length, split across its projected width where that exceeds a texel, and
-    /// calls `splat(texel, weight, w)` for each of the (up to) four texels each sample's
-    /// bilinear footprint touches inside the map: `weight` is the coverage it gives that
-    /// texel (texels² of strand over a texel² of map) and `w` the sample's face-axis depth.
-    #[cfg(test)]
-    fn walk(&self, a: Vec3, ra: f32, b: Vec3, rb: f32, mut splat: impl FnMut(usize, f32, f32)) {
-        let res = self.res;
-        self.samples(self.to_screen(a, ra), self.to_screen(b, rb), |sx, sy, mass, w| {
-            let (t, k) = bilinear(res, sx, sy);
-            for i in 0..4 {
-                if k[i] > 0.0 {
-                    splat(t[i], mass * k[i], w);
-                }
-            }
-        });
-    }
-
-    /// At least as many samples as [`Raster::samples`] gives the segment from `a` to `b`.
-    #[inline]
-    fn sample_count(&self, a: Screen, b: Screen) -> usize {
+    /// A segment's part inside a face (screen space, from `a` to `b`) set up for stepping
+    /// along its major axis, or `None` where it has no step inside the map.
+    fn line(&self, a: Screen, b: Screen) -> Option<Line> {
         let (dx, dy) = (b.x - a.x, b.y - a.y);
         let len = (dx * dx + dy * dy).sqrt();
-        if !(len.is_finite() && len > 0.0) {
-            return 0;
-        }
-        // The width along the segment lies between its ends' (clamped), or is the widest.
-        let width = if a.width <= MAX_WIDTH_TEXELS && b.width <= MAX_WIDTH_TEXELS {
-            a.width.max(b.width)
-        } else {
-            MAX_WIDTH_TEXELS
-        };
-        ceil(len).clamp(1, 4 * self.res) * ceil(width.max(1.0))
-    }
-
-    /// The samples of a segment inside a face (screen space): one per texel of its
-    /// projected length, split across its projected width where that exceeds a texel;
-    /// `sample(sx, sy, mass, w)` gets each one's screen position (in texels), the area of
-    /// strand it stands for (texels²) and its face-axis depth.
-    #[inline]
-    fn samples(&self, a: Screen, b: Screen, mut sample: impl FnMut(f32, f32, f32, f32)) {
-        let (xa, ya, xb, yb) = (a.x, a.y, b.x, b.y);
-        let (dx, dy) = (xb - xa, yb - ya);
-        let len = (dx * dx + dy * dy).sqrt();
-        if !(len.is_finite() && len > 0.0) {
+        if !(len.is_finite() && len > 0.0 && a.w.is_finite() && b.w.is_finite()) {
             // Pointing straight at the light: it covers about its own cross-section, which
             // its neighbours along the strand already account for.
-            return;
+            return None;
         }
-        // Bounded so that a segment across a whole face costs at most a few faces' worth.
-        let steps = ceil(len).clamp(1, 4 * self.res);
-        let inv = 1.0 / steps as f32;
-        let step = len * inv;
-        // One call of `sample` in all, so that the closure (the bins' recording, the
-        // passes' drawing) is inlined here; strands thinner than a texel take the same
-        // loop with one sample across (a loop of their own kept the closure a function
-        // called per sample, for no time measurably saved).
-        let (nx, ny) = (-dy / len, dx / len);
-        for i in 0..steps {
-            let t = (i as f32 + 0.5) * inv;
-            // Depth and width linear along the segment rather than perspective-correct:
-            // segments are short beside their distance, and it saves a division per sample.
-            let width = (a.width + t * (b.width - a.width)).min(MAX_WIDTH_TEXELS);
-            let (sx, sy) = (xa + t * dx, ya + t * dy);
-            let w = a.w + t * (b.w - a.w);
-            // Wider than a texel: spread across the strand so that no texel gets more than
-            // its share. One call of `sample` for both cases, so that it is inlined once.
-            let (across, m) = if width <= 1.0 {
-                (1, step * width)
+        let x_major = dx.abs() >= dy.abs();
+        let (ma, mb, na, nb) = if x_major { (a.x, b.x, a.y, b.y) } else { (a.y, b.y, a.x, b.x) };
+        let dm = mb - ma;
+        let inv = 1.0 / dm;
+        let res = self.res as i64;
+        // Steps at the texel centres `k + ½` from the lower end (included) to the upper
+        // (left out): a strand's segments, which share their ends, step each centre once.
+        let (lo, hi) = (ma.min(mb), ma.max(mb));
+        let k0 = ceil_i(lo - 0.5).max(0);
+        let k1 = (ceil_i(hi - 0.5) - 1).min(res - 1);
+        if k0 > k1 {
+            return None;
+        }
+        // The width is clamped at the ends, and so everywhere between them.
+        let (wa, wb) = (a.width.clamp(0.0, MAX_WIDTH_TEXELS), b.width.clamp(0.0, MAX_WIDTH_TEXELS));
+        if !(wa.is_finite() && wb.is_finite()) {
+            return None;
+        }
+        let slope = (nb - na) * inv;
+        // The minor coordinate of the centre line at step k is `minor0 + (k + ½)·slope`;
+        // the rows its samples write lie within a texel and a half of it, plus half the
+        // strand's extent across.
+        let minor0 = na - ma * slope;
+        let ratio = len * inv.abs();
+        let half_extent = 0.5 * wa.max(wb) * ratio;
+        let spread = half_extent + 1.5;
+        let (n0, n1) = (na + ((k0 as f32 + 0.5) - ma) * slope, na + ((k1 as f32 + 0.5) - ma) * slope);
+        let (rows_lo, rows_hi) = if x_major {
+            (floor_i(n0.min(n1) - spread).max(0), floor_i(n0.max(n1) + spread).min(res - 1))
+        } else {
+            (k0, k1)
+        };
+        if rows_lo > rows_hi {
+            return None;
+        }
+        let depth_slope = (b.w - a.w) * inv;
+        let width_slope = (wb - wa) * inv;
+        Some(Line {
+            x_major,
+            k0: k0 as i32,
+            k1: k1 as i32,
+            rows: (rows_lo as u16, rows_hi as u16),
+            minor0,
+            slope,
+            depth0: a.w - ma * depth_slope,
+            depth_slope,
+            width0: wa - ma * width_slope,
+            width_slope,
+            ratio,
+            half_extent,
+        })
+    }
+}
+
+/// A segment's part inside one face, set up for stepping along its major axis (columns
+/// for an x-major part, rows otherwise) one texel at a time: step `k` samples the strand
+/// at the texel centre `k + ½` along the major axis, where its centre line is at
+/// `minor0 + (k + ½)·slope` across, and its depth and projected width are their values
+/// at 0 plus `k + ½` times their slopes.
+///
+/// Each step is one sample of the strand's area within the texel-wide slab (its width
+/// times `ratio`, the length along the strand per texel along the major axis), splatted
+/// linearly over the two texels across whose centres surround it, as an anti-aliased
+/// line is drawn (Wu 1991): every step deposits the same amount whatever the strand's
+/// angle to the grid, so thin strands leave no comb, and a step writes two texels, not
+/// four as a bilinear splat does. Where the strand is wider across than a texel its step
+/// is split into samples spread over that extent.
+#[derive(Clone, Copy, Debug)]
+struct Line {
+    x_major: bool,
+    k0: i32,
+    k1: i32,
+    /// The rows of the face (inclusive) the steps may write to, in either pass.
+    rows: (u16, u16),
+    minor0: f32,
+    slope: f32,
+    depth0: f32,
+    depth_slope: f32,
+    width0: f32,
+    width_slope: f32,
+    ratio: f32,
+    /// Half the strand's widest extent across, in texels.
+    half_extent: f32,
+}
+
+impl Line {
+    /// The steps of the line whose samples may write to rows `row0 .. row1`.
+    #[inline]
+    fn steps_in(&self, row0: i64, row1: i64) -> (i32, i32) {
+        if !self.x_major {
+            return (self.k0.max(row0 as i32), self.k1.min(row1 as i32 - 1));
+        }
+        if self.slope == 0.0 {
+            return (self.k0, self.k1);
+        }
+        // Where the centre line is within the spread of the band's rows; a step more at
+        // each end for rounding.
+        let spread = self.half_extent + 2.5;
+        let inv = 1.0 / self.slope;
+        let ka = (row0 as f32 - spread - self.minor0) * inv - 0.5;
+        let kb = (row1 as f32 + spread - self.minor0) * inv - 0.5;
+        let (lo, hi) = (ka.min(kb), ka.max(kb));
+        let lo = if lo > self.k0 as f32 { floor_i(lo) as i32 } else { self.k0 };
+        let hi = if hi < self.k1 as f32 { ceil_i(hi) as i32 } else { self.k1 };
+        (lo.max(self.k0), hi.min(self.k1))
+    }
+
+    /// Calls `sample(major, minor, mass, w)` for each sample of steps `k0 ..= k1`: its
+    /// texel along the major axis, its position across (in texels), the area of strand it
+    /// stands for (texels²) and its face-axis depth.
+    #[inline(always)]
+    fn samples(&self, k0: i32, k1: i32, mut sample: impl FnMut(i32, f32, f32, f32)) {
+        for k in k0..=k1 {
+            let c = k as f32 + 0.5;
+            let minor = self.minor0 + c * self.slope;
+            let w = self.depth0 + c * self.depth_slope;
+            // The strand's extent across the slab, and its area there.
+            let extent = (self.width0 + c * self.width_slope).max(0.0) * self.ratio;
+            // One call of `sample` for thin strands and wide ones, so that the closure (a
+            // pass's per-sample work) is inlined here rather than called per sample.
+            let (across, m) = if extent <= 1.0 {
+                (1, extent)
             } else {
-                let across = ceil(width);
-                (across, step * width / across as f32)
+                let across = ceil(extent);
+                (across, extent / across as f32)
             };
             for j in 0..across {
-                let (x, y) = if across == 1 {
-                    (sx, sy)
-                } else {
-                    let o = width * ((j as f32 + 0.5) / across as f32 - 0.5);
-                    (sx + o * nx, sy + o * ny)
-                };
-                sample(x, y, m, w);
+                let minor = if across == 1 { minor } else { minor + extent * ((j as f32 + 0.5) / across as f32 - 0.5) };
+                sample(k, minor, m, w);
             }
         }
     }
+}
+
+/// Walks a segment inside a face (clip coordinates, radii `ra`, `rb`) and calls
+/// `splat(texel, weight, w)` for each texel its samples deposit coverage in: `weight` is
+/// the coverage (texels² of strand over a texel² of map) and `w` the face-axis depth.
+#[cfg(test)]
+fn walk(raster: &Raster, a: Vec3, ra: f32, b: Vec3, rb: f32, mut splat: impl FnMut(usize, f32, f32)) {
+    let res = raster.res as i64;
+    let Some(line) = raster.line(raster.to_screen(a, ra), raster.to_screen(b, rb)) else { return };
+    line.samples(line.k0, line.k1, |k, minor, mass, w| {
+        let v = minor - 0.5;
+        let m0 = floor_i(v);
+        let f = v - m0 as f32;
+        for (m, weight) in [(m0, 1.0 - f), (m0 + 1, f)] {
+            if (0..res).contains(&m) {
+                let (x, y) = if line.x_major { (i64::from(k), m) } else { (m, i64::from(k)) };
+                splat((y * res + x) as usize, mass * weight, w);
+            }
+        }
+    });
 }
 
 /// `⌈x⌉` for `x ≥ 0` (as a count), without a libm call.
@@ -355,48 +432,6 @@ fn ceil_i(x: f32) -> i64 {
     i + i64::from((i as f32) < x)
 }
 
-/// `⌊x⌋` for `x ≥ −64`; below that, some value below −63, which the callers treat as
-/// outside the map. Without a libm call: the rasteriser calls it for every sample.
-#[inline]
-fn floor(x: f32) -> i64 {
-    (x + 64.0) as i64 - 64
-}
-
-/// The texel holding screen position `(sx, sy)`, if inside the map.
-#[inline]
-fn nearest(res: usize, sx: f32, sy: f32) -> Option<usize> {
-    let (x, y) = (floor(sx), floor(sy));
-    let r = res as i64;
-    ((0..r).contains(&x) && (0..r).contains(&y)).then(|| (y * r + x) as usize)
-}
-
-/// The four texels whose centres surround screen position `(sx, sy)` and their bilinear
-/// weights; a texel outside the map has weight 0 (and index 0). The passes work these out
-/// once per sample in [`Sample::new`]; the tests walk segments with it.
-#[cfg(test)]
-fn bilinear(res: usize, sx: f32, sy: f32) -> ([usize; 4], [f32; 4]) {
-    let (u, v) = (sx - 0.5, sy - 0.5);
-    let (x0, y0) = (floor(u), floor(v));
-    let (fu, fv) = (u - x0 as f32, v - y0 as f32);
-    let (gu, gv) = (1.0 - fu, 1.0 - fv);
-    let r = res as i64;
-    if x0 >= 0 && y0 >= 0 && x0 + 1 < r && y0 + 1 < r {
-        let t = (y0 * r + x0) as usize;
-        return ([t, t + 1, t + res, t + res + 1], [gu * gv, fu * gv, gu * fv, fu * fv]);
-    }
-    let mut out = ([0; 4], [0.0; 4]);
-    for (i, (x, y, k)) in [(x0, y0, gu * gv), (x0 + 1, y0, fu * gv), (x0, y0 + 1, gu * fv), (x0 + 1, y0 + 1, fu * fv)]
-        .into_iter()
-        .enumerate()
-    {
-        if (0..r).contains(&x) && (0..r).contains(&y) {
-            out.0[i] = (y * r + x) as usize;
-            out.1[i] = k;
-        }
-    }
-    out
-}
-
 /// Rows of a face drawn by one task, a power of two: about enough that a band's maps (4
 /// bytes a texel for the first depth, 4 a layer for coverage) fill a core's L2 cache, and
 /// no more than [`MAX_BANDS`] bands a face.
@@ -417,46 +452,11 @@ fn band_rows(res: usize, layers: usize) -> usize {
 const BAND_BYTES: usize = 256 << 10;
 /// The most bands a face is drawn in.
 const MAX_BANDS: usize = 64;
-/// The most bands a segment's part is binned into one by one; one that spans more goes to
-/// its face's list of wide parts, which every band of the face walks, so that the bins
-/// hold at most this many entries per face a segment reaches.
-const MAX_BANDS_PER_PART: usize = 2;
-/// Parts with at most this many samples are binned as their samples, drawn once and read
-/// by both passes; longer ones (a strand near the light) as the part itself, so that the
-/// bins stay small whatever the hair.
-const MAX_RECORDED_SAMPLES: usize = 16;
-/// The most bytes of samples all chunks of one light's bins hold together; past that,
-/// parts are binned as parts.
-const MAX_RECORDED_BYTES: usize = 256 << 20;
-
 /// Strands per chunk when segments are binned in parallel: a few chunks per thread
 /// balance the load when other work shares the cores, and none smaller than about 4096
 /// segments.
 fn bin_chunks(hair: &WorldStrands) -> usize {
     (rayon::current_num_threads() * 4).min(hair.segment_count().div_ceil(4096)).max(1)
-}
-
-/// The rows of a face (inclusive) that the samples of a segment from `a` to `b` (screen
-/// space) may write to in either pass, or `None` if none: a sample at height `sy` writes
-/// its first depth to row `⌊sy⌋` and its coverage to rows `⌊sy − ½⌋` and the one after,
-/// and lies within half the strand's width (at most [`MAX_WIDTH_TEXELS`]) of the segment.
-/// A segment with an end that is not finite has no samples.
-fn row_span(res: usize, a: Screen, b: Screen) -> Option<(usize, usize)> {
-    if !(a.y.is_finite() && b.y.is_finite()) {
-        return None;
-    }
-    // A NaN width is drawn as the widest.
-    let width = if a.width <= MAX_WIDTH_TEXELS && b.width <= MAX_WIDTH_TEXELS {
-        a.width.max(b.width)
-    } else {
-        MAX_WIDTH_TEXELS
-    };
-    // Beyond the texel and a half the splat reaches, room for the rounding of the samples'
-    // positions along the segment.
-    let margin = 0.5 * width.max(0.0) + 1.5 + 1e-6 * a.y.abs().max(b.y.abs());
-    let (lo, hi) = (a.y.min(b.y) - margin, a.y.max(b.y) + margin);
-    let last = res as f32 - 1.0;
-    (hi >= 0.0 && lo <= last).then(|| (lo.max(0.0) as usize, hi.min(last) as usize))
 }
 
 /// Each band of each face that hair reaches (face, band, and its part of `maps`, `band_len`
@@ -468,288 +468,104 @@ fn band_tasks<T: Send>(maps: &mut [Vec<T>; FACE_COUNT], band_len: usize) -> Vec<
         .collect()
 }
 
-/// A segment's part inside one face, in that face's screen space.
-type Part = (Screen, Screen);
-
-/// One sample of a part inside the map, with what both passes need of it worked out once:
-/// the texel it lies in, the texel at the top left of its bilinear splat and its weights
-/// there, its coverage in fixed point and its face-axis depth.
-#[derive(Clone, Copy, Debug)]
-struct Sample {
-    /// The texel (row-major index) the sample lies in.
-    centre: u32,
-    /// The splat's first column and row, `⌊x − ½⌋` and `⌊y − ½⌋` (−1 to `res − 1`), as
-    /// the low and high halves.
-    corner: u32,
-    /// The splat's fractions towards the next column and row.
-    fu: f32,
-    fv: f32,
-    /// The area of strand the sample stands for (texels²) × [`COVERAGE_SCALE`].
-    q: f32,
-    w: f32,
+/// The texel (column, row) a sample at step `k`, `minor` across, lies in, if inside the
+/// map.
+#[inline(always)]
+fn centre(line: &Line, res: i64, k: i32, minor: f32) -> Option<(i64, i64)> {
+    let m = floor_i(minor);
+    (0..res).contains(&m).then(|| if line.x_major { (i64::from(k), m) } else { (m, i64::from(k)) })
 }
 
-impl Sample {
-    /// The sample at screen position `(x, y)` with `mass` texels² of strand at depth `w`,
-    /// or `None` outside the map (where it writes nothing in either pass). Its fields are
-    /// worked out exactly as [`nearest`] and [`bilinear`] work them out.
-    #[inline]
-    fn new(res: usize, x: f32, y: f32, mass: f32, w: f32) -> Option<Sample> {
-        let centre = nearest(res, x, y)?;
-        Some(Sample::with_centre(centre, x, y, mass, w))
-    }
-
-    /// As [`Sample::new`] for a sample known to lie in texel `centre`.
-    #[inline]
-    fn with_centre(centre: usize, x: f32, y: f32, mass: f32, w: f32) -> Sample {
-        let (u, v) = (x - 0.5, y - 0.5);
-        let (x0, y0) = (floor(u), floor(v));
-        // Inside the map, both lie in −1..res, which an `i16` holds for any resolution
-        // accepted.
-        let corner = u32::from(x0 as i16 as u16) | (u32::from(y0 as i16 as u16) << 16);
-        Sample { centre: centre as u32, corner, fu: u - x0 as f32, fv: v - y0 as f32, q: mass * COVERAGE_SCALE, w }
-    }
-
-    /// The splat's first column and row.
-    #[inline]
-    fn corner(&self) -> (i64, i64) {
-        (i64::from(self.corner as u16 as i16), i64::from((self.corner >> 16) as u16 as i16))
+/// Pass 1 for the band of rows `row0 .. row1`: the nearest depth of the samples of
+/// `lines` in each of its texels. `map` holds the band's texels.
+fn depth_band(res: i64, row0: i64, row1: i64, map: &mut [f32], lines: &[Line]) {
+    for line in lines {
+        let (k0, k1) = line.steps_in(row0, row1);
+        line.samples(k0, k1, |k, minor, _, w| {
+            let Some((x, y)) = centre(line, res, k, minor) else { return };
+            if (row0..row1).contains(&y) {
+                let d = &mut map[((y - row0) * res + x) as usize];
+                *d = d.min(w);
+            }
+        });
     }
 }
 
-/// Calls `band` with every sample binned in band `band` of face `face`, recorded or drawn
-/// from its part, a slice at a time (some of them lie outside the band: `band` keeps its
-/// own rows). The per-sample work is a plain function of slices, which the compiler
-/// keeps in registers, rather than a closure called per sample.
-fn draw(raster: &Raster, bins: &[Bins], face: usize, band: usize, mut each: impl FnMut(&[Sample])) {
-    let mut drawn = Vec::new();
-    for b in bins {
-        let bin = face * b.bands + band;
-        for block in &b.samples[bin].0 {
-            each(block);
-        }
-        for &(pa, pb) in b.parts[bin].iter().chain(&b.wide[face]) {
-            drawn.clear();
-            let res = raster.res;
-            raster.samples(pa, pb, |x, y, mass, w| drawn.extend(Sample::new(res, x, y, mass, w)));
-            each(&drawn);
-        }
-    }
-}
-
-/// Pass 1 for one band: the nearest depth of `samples` in each of its texels. `map` holds
-/// the band's texels, from texel `base` of the face.
-fn depth_band(base: usize, map: &mut [f32], samples: &[Sample]) {
-    for s in samples {
-        // Texels before the band wrap to far past its end.
-        if let Some(d) = map.get_mut((s.centre as usize).wrapping_sub(base)) {
-            *d = d.min(s.w);
-        }
-    }
-}
-
-/// Pass 2 for one band: each sample's coverage, splatted bilinearly, in its layer behind
-/// the first depth `d0` of the face. `map` holds the band's texels' layers, from texel
-/// `base` of the face.
+/// Pass 2 for the band of rows `row0 .. row1`: each sample's coverage, splatted linearly
+/// over the two texels across that surround it, in its layer behind the first depth of
+/// the texel it lies in (`d0`, the face's). `map` holds the band's texels' layers.
+#[allow(clippy::too_many_arguments)]
 fn coverage_band(
-    res: usize,
+    res: i64,
     layers: usize,
     bounds: &[f32],
     d0: &[f32],
-    base: usize,
+    row0: i64,
+    row1: i64,
     map: &mut [u32],
-    samples: &[Sample],
+    lines: &[Line],
 ) {
-    let band_texels = map.len() / layers.max(1);
-    let r = res as i64;
-    let add = |map: &mut [u32], t: usize, k: usize, q: f32| {
-        // Texels before the band wrap to far past its end.
-        let t = t.wrapping_sub(base);
-        if t < band_texels {
-            if let Some(c) = map.get_mut(t * layers + k) {
-                *c = c.saturating_add((q + 0.5) as u32);
-            }
-        }
-    };
-    for s in samples {
-        // The layer is chosen once per sample, behind the first depth of the texel the
-        // sample lies in (which the sample itself wrote to in the first pass, so it is
-        // never behind the sample), and its four texels all get the sample's coverage in
-        // that layer.
-        let Some(&first) = d0.get(s.centre as usize) else { continue };
-        let k = layer_of(bounds, s.w - first);
-        let (x0, y0) = s.corner();
-        let (fu, fv) = (s.fu, s.fv);
-        let (gu, gv) = (1.0 - fu, 1.0 - fv);
-        let weights = [gu * gv, fu * gv, gu * fv, fu * fv];
-        let interior = x0 >= 0 && y0 >= 0 && x0 + 1 < r && y0 + 1 < r;
-        // Texels before the band wrap to far past its end.
-        let t = ((y0 * r + x0) as usize).wrapping_sub(base);
-        if interior && t < band_texels && t + res + 1 < band_texels {
-            // All four in the band: two pairs of neighbouring texels, one row apart.
-            for (row, pair) in [(t, [weights[0], weights[1]]), (t + res, [weights[2], weights[3]])] {
-                let texels = &mut map[row * layers..(row + 2) * layers];
-                let amounts = pair.map(|weight| (s.q * weight + 0.5) as u32);
-                for (c, amount) in [k, layers + k].into_iter().zip(amounts) {
-                    texels[c] = texels[c].saturating_add(amount);
+    for line in lines {
+        let (k0, k1) = line.steps_in(row0, row1);
+        line.samples(k0, k1, |k, minor, mass, w| {
+            // The layer is chosen once per sample, behind the first depth of the texel the
+            // sample lies in (which the sample itself wrote to in the first pass, so it is
+            // never behind the sample), and both its texels get its coverage in that layer.
+            let Some((x, y)) = centre(line, res, k, minor) else { return };
+            let Some(&first) = d0.get((y * res + x) as usize) else { return };
+            let layer = layer_of(bounds, w - first);
+            let q = mass * COVERAGE_SCALE;
+            let v = minor - 0.5;
+            let m0 = floor_i(v);
+            let f = v - m0 as f32;
+            for (m, weight) in [(m0, 1.0 - f), (m0 + 1, f)] {
+                let (x, y) = if line.x_major { (i64::from(k), m) } else { (m, i64::from(k)) };
+                if (0..res).contains(&m) && (row0..row1).contains(&y) {
+                    let c = &mut map[((y - row0) * res + x) as usize * layers + layer];
+                    *c = c.saturating_add((q * weight + 0.5) as u32);
                 }
             }
-        } else if interior {
-            let t = (y0 * r + x0) as usize;
-            for (t, weight) in [t, t + 1, t + res, t + res + 1].into_iter().zip(weights) {
-                add(map, t, k, s.q * weight);
-            }
-        } else {
-            let corners = [(x0, y0), (x0 + 1, y0), (x0, y0 + 1), (x0 + 1, y0 + 1)];
-            for ((x, y), weight) in corners.into_iter().zip(weights) {
-                if (0..r).contains(&x) && (0..r).contains(&y) {
-                    add(map, (y * r + x) as usize, k, s.q * weight);
-                }
-            }
-        }
+        });
     }
 }
 
-/// A list of samples in blocks of a fixed size: it grows without copying what it holds.
-#[derive(Debug, Default)]
-struct Blocks(Vec<Vec<Sample>>);
-
-/// Samples in a block (24 KiB).
-const BLOCK: usize = 1024;
-
-impl Blocks {
-    #[inline]
-    fn push(&mut self, s: Sample) {
-        match self.0.last_mut() {
-            Some(block) if block.len() < BLOCK => block.push(s),
-            _ => {
-                let mut block = Vec::with_capacity(BLOCK);
-                block.push(s);
-                self.0.push(block);
-            }
-        }
-    }
-}
-
-/// One chunk's segments, clipped to each face they cross, by face and band: as their
-/// samples where they have few, drawn once for both passes and read in order, or as the
-/// parts themselves.
-struct Bins<'p> {
-    /// Face-major, `bands` a face: the samples in each band's rows.
-    samples: Vec<Blocks>,
-    /// Face-major, `bands` a face: the parts binned as parts whose samples may reach each
-    /// band's rows.
-    parts: Vec<Vec<Part>>,
-    /// Per face, the parts that span more than [`MAX_BANDS_PER_PART`] bands.
-    wide: [Vec<Part>; FACE_COUNT],
-    /// Which faces some segment was clipped to, whether or not it has samples in the map:
+/// One chunk's segments, clipped to each face they cross and set up as lines, in every
+/// band of their face whose rows they reach.
+struct Bins {
+    /// Face-major, `bands` a face.
+    lines: Vec<Vec<Line>>,
+    /// Which faces some segment was clipped to, whether or not it has steps in the map:
     /// those are the faces that get maps.
     reached: [bool; FACE_COUNT],
     bands: usize,
     /// `log2` of the rows in a band.
     shift: u32,
-    /// Samples this chunk may still record before it takes more from `pool`.
-    room: usize,
-    /// What all chunks of the light may still record together (entries of
-    /// [`MAX_RECORDED_BYTES`]): chunks take from it as they need, [`POOL_GRANT`] at a
-    /// time, since one chunk's strands (those nearest the light) may need far more than
-    /// an equal share while others need little.
-    pool: &'p AtomicUsize,
 }
 
-/// Entries a chunk takes from the shared pool at a time.
-const POOL_GRANT: usize = 1 << 16;
-
-impl<'p> Bins<'p> {
-    fn new(bands: usize, rows: usize, pool: &'p AtomicUsize) -> Bins<'p> {
+impl Bins {
+    fn new(bands: usize, rows: usize) -> Bins {
         Bins {
-            samples: (0..FACE_COUNT * bands).map(|_| Blocks::default()).collect(),
-            parts: vec![Vec::new(); FACE_COUNT * bands],
-            wide: Default::default(),
+            lines: vec![Vec::new(); FACE_COUNT * bands],
             reached: [false; FACE_COUNT],
             bands,
             shift: rows.trailing_zeros(),
-            room: 0,
-            pool,
         }
     }
 
-    /// Whether `entries` more fit in this chunk's room, taking more from the pool where
-    /// they do not.
+    /// A segment's part in face `face`, from `a` to `b` in its screen space.
     #[inline]
-    fn has_room(&mut self, entries: usize) -> bool {
-        if entries <= self.room {
-            return true;
-        }
-        let want = POOL_GRANT.max(entries - self.room);
-        let got = self.pool.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |left| Some(left - left.min(want)));
-        self.room += want.min(got.unwrap_or(0));
-        entries <= self.room
-    }
-
-    /// A segment's part in face `face`.
-    #[inline]
-    fn add(&mut self, raster: &Raster, face: usize, part: Part) {
+    fn add(&mut self, raster: &Raster, face: usize, a: Screen, b: Screen) {
         self.reached[face] = true;
-        let res = raster.res;
-        let count = raster.sample_count(part.0, part.1);
-        // A sample is recorded once, or twice where its splat's rows lie in two bands:
-        // the part goes in when twice its count fits, and takes only what it used, so
-        // that the room is spent on samples rather than on the worst case. Charging the
-        // worst case, from equal shares per chunk, filled the face demo's second light's
-        // bins at half their bytes, and the rest of its segments (3.9 million samples)
-        // were walked again in both passes: its maps took 305–345 ms, now 255–270.
-        if count <= MAX_RECORDED_SAMPLES && self.has_room(2 * count) {
-            let first = face * self.bands;
-            let shift = self.shift;
-            let samples = &mut self.samples;
-            let room = &mut self.room;
-            raster.samples(part.0, part.1, |x, y, mass, w| {
-                // The sample goes to the band of its texel and, where its splat's other
-                // row lies in the next or the previous band, to that band too.
-                // As `nearest`, keeping the row.
-                let (cx, cy) = (floor(x), floor(y));
-                if !((0..res as i64).contains(&cx) && (0..res as i64).contains(&cy)) {
-                    return;
-                }
-                let s = Sample::with_centre(cy as usize * res + cx as usize, x, y, mass, w);
-                let centre = (cy as usize) >> shift;
-                samples[first + centre].push(s);
-                *room -= 1;
-                let y0 = s.corner().1;
-                for row in [y0, y0 + 1] {
-                    if (0..res as i64).contains(&row) {
-                        let band = (row as usize) >> shift;
-                        if band != centre {
-                            samples[first + band].push(s);
-                            *room -= 1;
-                        }
-                    }
-                }
-            });
-            return;
-        }
-        let Some((lo, hi)) = row_span(res, part.0, part.1) else { return };
-        let (first, last) = (lo >> self.shift, hi >> self.shift);
-        if last - first >= MAX_BANDS_PER_PART {
-            self.wide[face].push(part);
-        } else {
-            for band in first..=last {
-                self.parts[face * self.bands + band].push(part);
-            }
+        let Some(line) = raster.line(a, b) else { return };
+        let (first, last) = (usize::from(line.rows.0) >> self.shift, usize::from(line.rows.1) >> self.shift);
+        for band in first..=last.min(self.bands - 1) {
+            self.lines[face * self.bands + band].push(line);
         }
     }
 }
 
 impl LightMaps {
     fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands) -> LightMaps {
-        LightMaps::render_recording(light, options, hair, MAX_RECORDED_BYTES / std::mem::size_of::<Sample>())
-    }
-
-    /// [`LightMaps::render`] with room for `recorded` samples in the bins; the maps are
-    /// the same whatever it is (it decides only which samples are drawn once for both
-    /// passes and which are worked out again in each).
-    fn render_recording(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands, recorded: usize) -> LightMaps {
         let res = options.resolution as usize;
         let layers = options.layers as usize;
         let near = near_depth(light);
@@ -779,17 +595,18 @@ impl LightMaps {
         // allocated, zeroed and merged; a band's rows stay in cache while it is drawn,
         // where hair in strand order jumps across the whole face; and each texel is still
         // the minimum or the integer sum of the same samples whichever task drew them, so
-        // the maps do not depend on the thread count.
+        // the maps do not depend on the thread count. Both passes step the lines again
+        // rather than reading recorded samples: a step costs less than storing it (the
+        // face demo's lights have 5 and 8 million), and it needs no memory.
         let rows = band_rows(res, layers);
         let bands = res.div_ceil(rows);
         // 0. Which segments reach which band, clipped to the faces they cross.
         let chunks = bin_chunks(hair);
-        let pool = AtomicUsize::new(recorded);
         let bins: Vec<Bins> = hair
             .strands
             .par_chunks(hair.strands.len().div_ceil(chunks).max(1))
             .map(|chunk| {
-                let mut bins = Bins::new(bands, rows, &pool);
+                let mut bins = Bins::new(bands, rows);
                 for strand in chunk {
                     let at = |i: usize| {
                         let p = hair.points[i];
@@ -798,7 +615,7 @@ impl LightMaps {
                     let mut a = at(strand.start as usize);
                     for i in strand.start as usize + 1..strand.end as usize {
                         let b = at(i);
-                        raster.faces(a, b, |face, pa, pb| bins.add(&raster, face, (pa, pb)));
+                        raster.faces(a, b, |face, pa, pb| bins.add(&raster, face, pa, pb));
                         a = b;
                     }
                 }
@@ -807,23 +624,33 @@ impl LightMaps {
             .collect();
         let reached: [bool; FACE_COUNT] = std::array::from_fn(|f| bins.iter().any(|b| b.reached[f]));
         let band_texels = rows * res;
+        let r = res as i64;
+        let band_of = |band: usize| {
+            let row0 = (band * rows) as i64;
+            (row0, (row0 + rows as i64).min(r))
+        };
 
         // 1. The nearest depth of the hair's samples per texel.
         let mut depth: [Vec<f32>; FACE_COUNT] =
             std::array::from_fn(|f| if reached[f] { vec![f32::INFINITY; res * res] } else { Vec::new() });
         band_tasks(&mut depth, band_texels).into_par_iter().for_each(|(face, band, map)| {
-            let base = band * band_texels;
-            draw(&raster, &bins, face, band, |samples| depth_band(base, map, samples));
+            let (row0, row1) = band_of(band);
+            for b in &bins {
+                depth_band(r, row0, row1, map, &b.lines[face * bands + band]);
+            }
         });
 
         // 2. Coverage per layer behind that depth, in fixed point.
         let mut coverage: [Vec<u32>; FACE_COUNT] =
             std::array::from_fn(|f| if reached[f] { vec![0; res * res * layers] } else { Vec::new() });
         band_tasks(&mut coverage, band_texels * layers).into_par_iter().for_each(|(face, band, map)| {
-            let base = band * band_texels;
+            let (row0, row1) = band_of(band);
             let d0 = &depth[face];
-            draw(&raster, &bins, face, band, |samples| coverage_band(res, layers, &bounds, d0, base, map, samples));
+            for b in &bins {
+                coverage_band(r, layers, &bounds, d0, row0, row1, map, &b.lines[face * bands + band]);
+            }
         });
+        drop(bins);
 
         // Finished: optical depth of the layers up to each one.
         let scale = options.absorption / COVERAGE_SCALE;
@@ -988,12 +815,13 @@ impl DeepOpacityMaps {
             )));
         }
         // The finished maps of the faces hair reaches (at most six per light), plus one
-        // light's bins while it is drawn: recorded samples (bounded), and about two bands'
-        // entries of a part per segment otherwise.
+        // light's bins while it is drawn: a line per segment and face it crosses, in the
+        // band or two its rows reach (three a point leaves room for strands near a light
+        // that cross more).
         let res = f64::from(options.resolution);
         let per_light = 6.0 * res * res * 4.0 * (1.0 + f64::from(options.layers));
         let points: usize = occluders.iter().map(|(c, _)| c.points.len()).sum();
-        let bins = MAX_RECORDED_BYTES as f64 + points as f64 * 2.0 * std::mem::size_of::<Part>() as f64;
+        let bins = points as f64 * 3.0 * std::mem::size_of::<Line>() as f64;
         budget::check("deep-opacity maps", per_light * lights.len() as f64 + bins, "lower `resolution` or `layers`")?;
         let hair = WorldStrands::new(occluders, "deep-opacity")?;
         let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair)).collect();
@@ -1051,7 +879,7 @@ impl ShadowProvider for DeepOpacityMaps {
     }
 }
 
-/// What a straight strand's own bilinear splats add to the lookup's tent filter of radius
+/// What a straight strand's own linear splats across add to the lookup's tent filter of radius
 /// `r` at its centre line, per texel of its projected diameter: across the strand the
 /// splats give each texel column `hat(u)` of it (`u` the column centre's offset from the
 /// line, in texels), and the lookup weighs the columns by `tent_r(u)`, so the share is
@@ -1094,30 +922,44 @@ mod tests {
     }
 
     #[test]
-    fn bilinear_samples_deposit_a_strands_coverage_whatever_its_angle() {
-        // A strand of width 0.25 texels across the map at several angles deposits
-        // length × width in total.
+    fn lines_deposit_a_strands_coverage_whatever_its_angle() {
+        // A strand of width 0.25 texels, 32 texels long, across the map at several angles
+        // (some steeper than 45°, some shifted off the texel grid) deposits length × width
+        // in total: each step its width times the length per step, the whole strand's to
+        // within a step.
         let raster = Raster { res: 64, near: 1e-4, view: View::Cube };
-        for angle in [0.0f32, 0.1, 0.4, 0.785, 1.2] {
-            let (c, s) = (angle.cos(), angle.sin());
-            let (a, b) = (Vec3::new(-0.5 * c, -0.5 * s, 1.0), Vec3::new(0.5 * c, 0.5 * s, 1.0));
-            let r = 0.25 / 64.0; // diameter 2r·32 = 0.25 texels
-            let mut total = 0.0f64;
-            raster.walk(a, r, b, r, |_, weight, w| {
-                assert!((w - 1.0).abs() < 1e-6);
-                total += f64::from(weight);
-            });
-            let expected = 32.0 * 0.25;
-            assert!((total - expected).abs() < 1e-3 * expected, "angle {angle}: {total} vs {expected}");
+        for angle in [0.0f32, 0.1, 0.4, 0.785, 1.2, 2.0, -0.7] {
+            for shift in [0.0f32, 0.013, 0.37] {
+                let (c, s) = (angle.cos(), angle.sin());
+                let o = Vec3::new(shift / 32.0, 0.5 * shift / 32.0, 0.0);
+                let (a, b) = (Vec3::new(-0.5 * c, -0.5 * s, 1.0) + o, Vec3::new(0.5 * c, 0.5 * s, 1.0) + o);
+                let r = 0.25 / 64.0; // diameter 2r·32 = 0.25 texels
+                let mut total = 0.0f64;
+                walk(&raster, a, r, b, r, |_, weight, w| {
+                    assert!((w - 1.0).abs() < 1e-6);
+                    total += f64::from(weight);
+                });
+                let expected = 32.0 * 0.25;
+                let step = 0.25 / f64::from(c.abs().max(s.abs()));
+                assert!((total - expected).abs() <= step + 1e-4, "angle {angle}, shift {shift}: {total} vs {expected}");
+            }
         }
+        // Wider than a texel across: spread over the extent, the same area.
+        let mut rows = std::collections::BTreeSet::new();
+        let mut total = 0.0f64;
+        walk(&raster, Vec3::new(-0.5, 0.01, 1.0), 3.0 / 64.0, Vec3::new(0.5, 0.01, 1.0), 3.0 / 64.0, |t, weight, _| {
+            rows.insert(t / 64);
+            total += f64::from(weight);
+        });
+        assert!((total - 32.0 * 3.0).abs() < 1e-3, "{total}");
+        assert!(rows.len() >= 4, "{rows:?}");
     }
 
     #[test]
-    fn the_maps_are_the_same_whether_the_bins_record_every_sample_some_or_none() {
+    fn the_maps_are_the_same_on_any_number_of_threads() {
         // Strands of 8 to 40 texels a segment around a ball, lit from outside (one fitted
-        // frustum) and from inside the hair (the cube): with room for every sample, for
-        // some (the chunks race for the pool) or for none, every texel holds the same
-        // bits, on one thread and on three.
+        // frustum) and from inside the hair (the cube): every texel holds the same bits
+        // on one thread, two, three and five.
         let mut c = CurveSet::default();
         let mut seed = 7u64;
         let mut next = || {
@@ -1137,11 +979,11 @@ mod tests {
         let hair = WorldStrands::new(&[(Arc::new(c), Mat4::IDENTITY)], "test").unwrap();
         let options = DeepOpacityOptions { resolution: 96, ..DeepOpacityOptions::default() };
         for light in [Vec3::new(0.4, 6.0, 0.8), Vec3::new(0.1, 0.2, -0.3)] {
-            let render = |threads: usize, room: usize| {
+            let render = |threads: usize| {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                pool.install(|| LightMaps::render_recording(light, &options, &hair, room))
+                pool.install(|| LightMaps::render(light, &options, &hair))
             };
-            let full = render(1, usize::MAX / 4);
+            let full = render(1);
             let bits = |m: &LightMaps| {
                 m.faces
                     .iter()
@@ -1150,8 +992,8 @@ mod tests {
             };
             let drawn: usize = full.faces.iter().map(|f| f.opacity.iter().filter(|&&o| o > 0.0).count()).sum();
             assert!(drawn > 500, "light {light}: only {drawn} texel layers drawn");
-            for (threads, room) in [(1, 0), (3, 0), (1, 2000), (3, 2000), (3, 40_000), (3, usize::MAX / 4)] {
-                assert!(bits(&render(threads, room)) == bits(&full), "light {light}: {threads} threads, room {room}");
+            for threads in [2, 3, 5] {
+                assert!(bits(&render(threads)) == bits(&full), "light {light}: {threads} threads");
             }
         }
     }
