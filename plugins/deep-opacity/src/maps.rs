@@ -13,7 +13,7 @@ use grsh_engine::glam::{Mat4, Vec3, Vec4};
 use grsh_engine::{CurveSet, EngineError, PointLight, Result, ShadowProvider};
 use rayon::prelude::*;
 
-use crate::{DeepOpacityOptions, MAX_LAYERS, MAX_WIDTH_TEXELS};
+use crate::{DeepOpacityOptions, MAX_FILTER, MAX_LAYERS, MAX_WIDTH_TEXELS};
 
 /// Fixed-point units per texel² of coverage while maps are drawn: integer sums are the
 /// same in any order, which keeps the maps independent of the thread count. 2⁻²⁰ keeps
@@ -733,13 +733,19 @@ impl LightMaps {
         let mut cum = [0.0f32; MAX_LAYERS as usize];
         let cum = &mut cum[..layers];
         let (mut depth, mut with_depth, mut total) = (0.0f32, 0.0f32, 0.0f32);
+        // The columns' weights once, not once a row; a product by 1/r, not a division, per
+        // weight (every strand point looks up every light here).
+        let inv_r = 1.0 / r;
+        let mut wxs = [0.0f32; 2 * MAX_FILTER as usize + 2];
+        for (x, wx) in (x_lo..=x_hi).zip(wxs.iter_mut()) {
+            *wx = 1.0 - (x as f32 + 0.5 - sx).abs() * inv_r;
+        }
         for y in y_lo..=y_hi {
-            let wy = 1.0 - ((y as f32 + 0.5 - sy).abs() / r);
+            let wy = 1.0 - (y as f32 + 0.5 - sy).abs() * inv_r;
             if wy <= 0.0 {
                 continue;
             }
-            for x in x_lo..=x_hi {
-                let wx = 1.0 - ((x as f32 + 0.5 - sx).abs() / r);
+            for (x, &wx) in (x_lo..=x_hi).zip(&wxs) {
                 if wx <= 0.0 {
                     continue;
                 }

@@ -3,7 +3,8 @@
 
 /// Sorts `items` into bands of `band_rows` rows by a counting sort: `rows` gives the
 /// first and last row an item touches (within `0 .. bands · band_rows`), and the item
-/// goes, as `entry(index, item)`, into every band those rows touch. Within a band the
+/// goes, as `entry(index, item)`, into every band those rows touch (none where `first >
+/// last`). Within a band the
 /// entries keep the items' order (the hair pass blends back to front in it). Returns
 /// each band's start in `out` (`bands + 1` of them); `out` is refilled, `placeholder`
 /// standing in until each slot is written.
@@ -16,12 +17,17 @@ pub(crate) fn sort_into_bands<T, U: Clone>(
     placeholder: U,
     out: &mut Vec<U>,
 ) -> Vec<usize> {
+    // An item whose rows are empty (`lo > hi`) goes to no band.
+    let touches = |item: &T| {
+        let (lo, hi) = rows(item);
+        lo <= hi
+    };
     let span = |item: &T| {
         let (lo, hi) = rows(item);
         (lo.max(0) as usize / band_rows, (hi.max(0) as usize / band_rows).min(bands - 1))
     };
     let mut starts = vec![0usize; bands + 1];
-    for item in items {
+    for item in items.iter().filter(|i| touches(i)) {
         let (a, b) = span(item);
         for count in &mut starts[a + 1..=b + 1] {
             *count += 1;
@@ -33,7 +39,7 @@ pub(crate) fn sort_into_bands<T, U: Clone>(
     let mut next = starts.clone();
     out.clear();
     out.resize(starts[bands], placeholder);
-    for (i, item) in items.iter().enumerate() {
+    for (i, item) in items.iter().enumerate().filter(|(_, i)| touches(i)) {
         let (a, b) = span(item);
         for slot in &mut next[a..=b] {
             out[*slot] = entry(i, item);
@@ -71,7 +77,8 @@ mod tests {
 
     #[test]
     fn items_go_to_every_band_they_touch_in_their_order() {
-        let items = [(0, 3), (5, 12), (9, 9), (2, 4)];
+        // The fifth touches no row.
+        let items = [(0, 3), (5, 12), (9, 9), (2, 4), (0, -1)];
         let mut out = Vec::new();
         let starts = sort_into_bands(&items, 4, 4, |&r| r, |i, _| i, usize::MAX, &mut out);
         assert_eq!(starts, [0, 2, 4, 6, 7]);

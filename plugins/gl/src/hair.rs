@@ -1371,6 +1371,7 @@ impl<'c> HairPass<'c> {
                 order: &order,
                 line_width,
                 opaque: !self.blend,
+                four_wide: true,
             }
             .draw(input.background)?;
             timings.draw_seconds = t.elapsed().as_secs_f64();

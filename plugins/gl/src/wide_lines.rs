@@ -74,6 +74,9 @@ pub(crate) struct WideLines<'a> {
     pub line_width: f32,
     /// Opaque strands: alpha one, depth written.
     pub opaque: bool,
+    /// Shaded, blended strands four steps at a time (the same bits; off only to check
+    /// that in the tests).
+    pub four_wide: bool,
 }
 
 /// A segment set up for stepping along its major axis: step `k` (a column for an x-major
@@ -188,10 +191,23 @@ fn across_sign(m: &Mat4, eye: Vec3, viewport: Vec2, p0: Vec3, p1: Vec3, radius: 
 /// shading read back. The hair pass leaves frames past the memory budget to the GL.
 pub(crate) fn memory_bytes(segments: usize, points: usize, width: u32, height: u32) -> f64 {
     let pixels = f64::from(width) * f64::from(height);
-    segments as f64 * (size_of::<Segment>() as f64 + 8.0) + pixels * 20.0 + points as f64 * 32.0
+    segments as f64 * (size_of::<Option<Segment>>() as f64 + 8.0) + pixels * 20.0 + points as f64 * 32.0
 }
 
 impl WideLines<'_> {
+    /// Asks for what [`WideLines::segment`] reads of segment `i`, without waiting for it.
+    #[inline(always)]
+    fn prefetch_segment(&self, i: usize) {
+        if let (Some(p), Some(r), Some(c)) = (self.points.get(i), self.radii.get(i), self.colours.get(i)) {
+            prefetch(p);
+            prefetch(r);
+            prefetch(c);
+        }
+        if let Some(q) = self.quarters.and_then(|q| q.get(i + 1)) {
+            prefetch(q);
+        }
+    }
+
     /// Segment `i` (points `i` and `i + 1`) set up, or `None` where nothing of it lies in
     /// front of the near plane, on the image, or is finite.
     fn segment(&self, i: usize, m: &Mat4, eye: Vec3, size: Vec2, pixels_per_unit: f32) -> Option<Segment> {
@@ -314,18 +330,29 @@ impl WideLines<'_> {
             });
         }
 
-        // Set up, in the order given; then each band's segments, in that order.
-        let segments: Vec<Segment> = self
-            .order
-            .par_chunks(SEGMENTS_PER_TASK)
-            .flat_map_iter(|chunk| chunk.iter().filter_map(|&i| self.segment(i as usize, &m, eye, size, ppu)))
-            .collect();
+        // Set up, in the order given, each in its own slot (an indexed collect: no lists
+        // of parts to join and copy); then each band's segments, in that order. The order
+        // is back to front, so each segment's points, radii, colours and quarters lie
+        // anywhere in memory: they are asked for a few segments ahead.
+        let mut segments: Vec<Option<Segment>> = Vec::new();
+        let order = self.order;
+        order
+            .par_iter()
+            .enumerate()
+            .with_min_len(SEGMENTS_PER_TASK)
+            .map(|(j, &i)| {
+                if let Some(&ahead) = order.get(j + PREFETCH_AHEAD) {
+                    self.prefetch_segment(ahead as usize);
+                }
+                self.segment(i as usize, &m, eye, size, ppu)
+            })
+            .collect_into_vec(&mut segments);
         let mut binned = Vec::new();
         let starts = bands::sort_into_bands(
             &segments,
             h.div_ceil(BAND_ROWS),
             BAND_ROWS,
-            |s| (s.row_min, s.row_max),
+            |s| s.as_ref().map_or((0, -1), |s| (s.row_min, s.row_max)),
             |i, _| i as u32,
             0,
             &mut binned,
@@ -333,6 +360,7 @@ impl WideLines<'_> {
         let shaded = self.quarters.is_some();
         let line_width = self.line_width;
         let opaque = self.opaque;
+        let four_wide = self.four_wide;
         pixels.par_chunks_mut(BAND_ROWS * w).enumerate().for_each(|(band, rows)| {
             let row0 = (band * BAND_ROWS) as i32;
             let row1 = row0 + (rows.len() / w) as i32;
@@ -344,7 +372,9 @@ impl WideLines<'_> {
                 if let Some(&ahead) = list.get(j + PREFETCH_AHEAD) {
                     prefetch(&segments[ahead as usize]);
                 }
-                draw_segment(&segments[i as usize], rows, w, row0, row1, line_width, shaded, opaque);
+                if let Some(s) = &segments[i as usize] {
+                    draw_segment(s, rows, w, row0, row1, line_width, shaded, opaque, four_wide);
+                }
             }
         });
 
@@ -373,21 +403,129 @@ fn draw_segment(
     line_width: f32,
     shaded: bool,
     opaque: bool,
+    four_wide: bool,
 ) {
+    let (first, last) = if s.x_major { (s.first, s.last) } else { (s.first.max(row0), s.last.min(row1 - 1)) };
+    // Shaded strands (the fibre model's quarters, every lit frame) four steps at a time,
+    // the rest one by one: the same operations in the same order, so the same bits.
+    // Opaque strands (the seed's `NO_PIXEL_BLEND`, which also write depth) take the
+    // one-step loop.
+    let first = if shaded && !opaque && four_wide {
+        let groups = if last >= first { (last - first + 1) / 4 } else { 0 };
+        for g in 0..groups {
+            let k = first + 4 * g;
+            if s.x_major {
+                four_steps::<true>(s, rows, w, row0, row1, line_width, k);
+            } else {
+                four_steps::<false>(s, rows, w, row0, row1, line_width, k);
+            }
+        }
+        first + 4 * groups
+    } else {
+        first
+    };
     match (s.x_major, shaded) {
-        (true, true) => steps::<true, true>(s, rows, w, row0, row1, line_width, opaque),
-        (true, false) => steps::<true, false>(s, rows, w, row0, row1, line_width, opaque),
-        (false, true) => steps::<false, true>(s, rows, w, row0, row1, line_width, opaque),
-        (false, false) => steps::<false, false>(s, rows, w, row0, row1, line_width, opaque),
+        (true, true) => steps::<true, true>(s, rows, w, row0, row1, line_width, opaque, first, last),
+        (true, false) => steps::<true, false>(s, rows, w, row0, row1, line_width, opaque, first, last),
+        (false, true) => steps::<false, true>(s, rows, w, row0, row1, line_width, opaque, first, last),
+        (false, false) => steps::<false, false>(s, rows, w, row0, row1, line_width, opaque, first, last),
     }
 }
 
-/// [`draw_segment`] for an x-major segment (`X`: steps are columns, the wide line's
+/// Steps `k .. k + 4` of a shaded, blended segment `s` (in rows `row0 .. row1`), one in
+/// each lane of a `Vec4`: [`steps`]'s arithmetic, operation for operation, so each
+/// fragment gets the same bits; only the pixels are read and written one by one. The
+/// lanes' steps are different columns (or rows), so no two write the same pixel.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn four_steps<const X: bool>(
+    s: &Segment,
+    rows: &mut [[f32; 4]],
+    w: usize,
+    row0: i32,
+    row1: i32,
+    line_width: f32,
+    k: i32,
+) {
+    let q = Quarters::new(s.quarters);
+    let half_line = 0.5 * line_width;
+    let across_step = if X { s.normal.y } else { s.normal.x } * s.inv_minor;
+    let ks = [k, k + 1, k + 2, k + 3];
+    let c = Vec4::from_array(ks.map(|k| k as f32 + 0.5)) - Vec4::splat(s.a0);
+    let centre = Vec4::splat(s.b0) + c * s.slope;
+    let mut lo = [0i32; 4];
+    let mut hi = [0i32; 4];
+    for l in 0..4 {
+        // As `steps` works them out: `centre − half_line − 0.5` and `centre + half_line − 0.5`.
+        let (a, b) = (ceil(centre[l] - half_line - 0.5), ceil(centre[l] + half_line - 0.5) - 1);
+        (lo[l], hi[l]) = if X { (a.max(row0), b.min(row1 - 1)) } else { (a.max(0), b.min(w as i32 - 1)) };
+    }
+    let depth = Vec4::splat(s.depth0) + c * s.depth_slope;
+    let half_width = (Vec4::splat(s.half0) + c * s.half_slope).max(Vec4::ZERO) * s.inv_minor;
+    let inv_half = Vec4::ONE / half_width.max(Vec4::splat(1e-6));
+    // The colour's channels, a lane a step: `colour0 + colour_slope * c` per channel.
+    let channel = |i: usize| Vec4::splat(s.colour0[i]) + Vec4::splat(s.colour_slope[i]) * c;
+    let (red, green, blue, alpha) = (channel(0), channel(1), channel(2), channel(3));
+    let f =
+        |l: usize, m: i32| if X { (ks[l] as f32 + 0.5, m as f32 + 0.5) } else { (m as f32 + 0.5, ks[l] as f32 + 0.5) };
+    let mut across = Vec4::ZERO;
+    for l in 0..4 {
+        let (fx, fy) = f(l, lo[l]);
+        across[l] = ((fx - s.origin.x) * s.normal.x + (fy - s.origin.y) * s.normal.y) * s.inv_minor;
+    }
+    let runs = (0..4).map(|l| hi[l] - lo[l] + 1).max().unwrap_or(0);
+    let cols = q.colours;
+    let (sign, step) = (Vec4::splat(s.hsign), Vec4::splat(across_step));
+    for j in 0..runs {
+        let d = across;
+        across += step;
+        // `covered`.
+        let coverage = ((d + half_width).min(Vec4::splat(0.5)) - (d - half_width).max(Vec4::splat(-0.5)))
+            .clamp(Vec4::ZERO, Vec4::ONE);
+        // `seen_part`: each quarter's overlap with the part of h the pixel sees.
+        let a = ((d - Vec4::splat(0.5)) * inv_half).clamp(Vec4::splat(-1.0), Vec4::ONE) * sign;
+        let b = ((d + Vec4::splat(0.5)) * inv_half).clamp(Vec4::splat(-1.0), Vec4::ONE) * sign;
+        let (lo_h, hi_h) = (a.min(b), a.max(b));
+        let part = |i: usize| (hi_h.min(Vec4::splat(UPPER[i])) - lo_h.max(Vec4::splat(LOWER[i]))).max(Vec4::ZERO);
+        let (w0, w1, w2, w3) = (part(0), part(1), part(2), part(3));
+        let total = hi_h - lo_h;
+        // Mat4 × Vec4 as glam sums it: the columns in order.
+        let seen = |i: usize| {
+            Vec4::splat(cols.x_axis[i]) * w0
+                + Vec4::splat(cols.y_axis[i]) * w1
+                + Vec4::splat(cols.z_axis[i]) * w2
+                + Vec4::splat(cols.w_axis[i]) * w3
+        };
+        let (sr, sg, sb) = (seen(0) / total, seen(1) / total, seen(2) / total);
+        let cov_alpha = alpha * coverage;
+        for l in 0..4 {
+            let m = lo[l] + j;
+            if m > hi[l] {
+                continue;
+            }
+            let at =
+                if X { (m - row0) as usize * w + ks[l] as usize } else { (ks[l] - row0) as usize * w + m as usize };
+            let Some(px) = rows.get_mut(at) else { continue };
+            if depth[l].partial_cmp(&px[3]) != Some(std::cmp::Ordering::Greater) || coverage[l] <= 0.0 {
+                continue;
+            }
+            let seen = if total[l] > 1e-6 { Vec3::new(sr[l], sg[l], sb[l]) } else { q.mean };
+            let rgb = Vec3::new(red[l], green[l], blue[l]) * seen;
+            let a = cov_alpha[l];
+            px[0] = rgb.x * a + px[0] * (1.0 - a);
+            px[1] = rgb.y * a + px[1] * (1.0 - a);
+            px[2] = rgb.z * a + px[2] * (1.0 - a);
+        }
+    }
+}
+
+/// Steps `first ..= last` of [`draw_segment`] for an x-major segment (`X`: steps are columns, the wide line's
 /// fragments at a step a run of rows) or a y-major one, shaded with quarters across the
 /// fibre (`SHADED`) or not: four loops, none testing which it is. What a step's
 /// fragments share (depth, half width, colour) is found once a step, and the offset
 /// across the strand moves by a constant from one fragment to the next.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn steps<const X: bool, const SHADED: bool>(
     s: &Segment,
     rows: &mut [[f32; 4]],
@@ -396,10 +534,11 @@ fn steps<const X: bool, const SHADED: bool>(
     row1: i32,
     line_width: f32,
     opaque: bool,
+    first: i32,
+    last: i32,
 ) {
     let q = Quarters::new(s.quarters);
     let half_line = 0.5 * line_width;
-    let (first, last) = if X { (s.first, s.last) } else { (s.first.max(row0), s.last.min(row1 - 1)) };
     // Across the strand, per fragment along the run (a row down for X, a column along
     // otherwise), in pixels of the minor axis.
     let across_step = if X { s.normal.y } else { s.normal.x } * s.inv_minor;
@@ -470,14 +609,16 @@ mod tests {
         };
         let mut points = Vec::new();
         let mut order = Vec::new();
-        for _ in 0..300 {
+        for strand in 0..300 {
+            // Some strands' segments are long enough for runs of four steps and more.
+            let reach = if strand % 3 == 0 { 1.5 } else { 0.3 };
             let mut p = Vec3::new(3.0 * rnd(), 2.0 * rnd(), -8.0 + 2.0 * rnd());
             for k in 0..8 {
                 if k < 7 {
                     order.push(points.len() as u32);
                 }
                 points.push(p);
-                p += Vec3::new(0.3 * rnd(), 0.3 * rnd(), 0.2 * rnd());
+                p += Vec3::new(reach * rnd(), reach * rnd(), 0.2 * rnd());
             }
         }
         // Back to front is the caller's business; any fixed order will do here.
@@ -492,7 +633,7 @@ mod tests {
         for (i, d) in background.depth.iter_mut().enumerate() {
             *d = if i % 3 == 0 { 7.5 } else { f32::INFINITY };
         }
-        let draw = |threads: usize, opaque: bool| {
+        let draw = |threads: usize, opaque: bool, four_wide: bool| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             let lines = WideLines {
                 projection: &projection,
@@ -503,14 +644,16 @@ mod tests {
                 order: &order,
                 line_width: 4.0,
                 opaque,
+                four_wide,
             };
             pool.install(|| lines.draw(Some(&background))).unwrap()
         };
         for opaque in [false, true] {
-            let one = draw(1, opaque);
+            let one = draw(1, opaque, true);
             assert!(one.colour.iter().filter(|c| (**c - Vec3::splat(0.25)).length() > 0.01).count() > 1000);
-            for threads in [2, 5] {
-                let other = draw(threads, opaque);
+            // Four steps at a time or one by one, on any number of threads.
+            for (threads, four_wide) in [(2, true), (5, true), (1, false), (3, false)] {
+                let other = draw(threads, opaque, four_wide);
                 assert!(
                     one.colour == other.colour
                         && one.depth.iter().zip(&other.depth).all(|(a, b)| a.to_bits() == b.to_bits())
