@@ -469,26 +469,37 @@ fn band_tasks<T: Send>(maps: &mut [Vec<T>; FACE_COUNT], band_len: usize) -> Vec<
 }
 
 /// The texel (column, row) a sample at step `k`, `minor` across, lies in, if inside the
-/// map.
+/// map; `X` says whether the steps are columns (an x-major line) or rows.
 #[inline(always)]
-fn centre(line: &Line, res: i64, k: i32, minor: f32) -> Option<(i64, i64)> {
+fn centre<const X: bool>(res: i64, k: i32, minor: f32) -> Option<(i64, i64)> {
     let m = floor_i(minor);
-    (0..res).contains(&m).then(|| if line.x_major { (i64::from(k), m) } else { (m, i64::from(k)) })
+    (0..res).contains(&m).then(|| if X { (i64::from(k), m) } else { (m, i64::from(k)) })
 }
 
 /// Pass 1 for the band of rows `row0 .. row1`: the nearest depth of the samples of
 /// `lines` in each of its texels. `map` holds the band's texels.
 fn depth_band(res: i64, row0: i64, row1: i64, map: &mut [f32], lines: &[Line]) {
     for line in lines {
-        let (k0, k1) = line.steps_in(row0, row1);
-        line.samples(k0, k1, |k, minor, _, w| {
-            let Some((x, y)) = centre(line, res, k, minor) else { return };
-            if (row0..row1).contains(&y) {
-                let d = &mut map[((y - row0) * res + x) as usize];
-                *d = d.min(w);
-            }
-        });
+        if line.x_major {
+            depth_line::<true>(res, row0, row1, map, line);
+        } else {
+            depth_line::<false>(res, row0, row1, map, line);
+        }
     }
+}
+
+/// [`depth_band`] for one line, x-major (`X`) or not: the per-sample work specialised,
+/// with no test of which it is.
+#[inline(always)]
+fn depth_line<const X: bool>(res: i64, row0: i64, row1: i64, map: &mut [f32], line: &Line) {
+    let (k0, k1) = line.steps_in(row0, row1);
+    line.samples(k0, k1, |k, minor, _, w| {
+        let Some((x, y)) = centre::<X>(res, k, minor) else { return };
+        if (row0..row1).contains(&y) {
+            let d = &mut map[((y - row0) * res + x) as usize];
+            *d = d.min(w);
+        }
+    });
 }
 
 /// Pass 2 for the band of rows `row0 .. row1`: each sample's coverage, splatted linearly
@@ -506,27 +517,47 @@ fn coverage_band(
     lines: &[Line],
 ) {
     for line in lines {
-        let (k0, k1) = line.steps_in(row0, row1);
-        line.samples(k0, k1, |k, minor, mass, w| {
-            // The layer is chosen once per sample, behind the first depth of the texel the
-            // sample lies in (which the sample itself wrote to in the first pass, so it is
-            // never behind the sample), and both its texels get its coverage in that layer.
-            let Some((x, y)) = centre(line, res, k, minor) else { return };
-            let Some(&first) = d0.get((y * res + x) as usize) else { return };
-            let layer = layer_of(bounds, w - first);
-            let q = mass * COVERAGE_SCALE;
-            let v = minor - 0.5;
-            let m0 = floor_i(v);
-            let f = v - m0 as f32;
-            for (m, weight) in [(m0, 1.0 - f), (m0 + 1, f)] {
-                let (x, y) = if line.x_major { (i64::from(k), m) } else { (m, i64::from(k)) };
-                if (0..res).contains(&m) && (row0..row1).contains(&y) {
-                    let c = &mut map[((y - row0) * res + x) as usize * layers + layer];
-                    *c = c.saturating_add((q * weight + 0.5) as u32);
-                }
-            }
-        });
+        if line.x_major {
+            coverage_line::<true>(res, layers, bounds, d0, row0, row1, map, line);
+        } else {
+            coverage_line::<false>(res, layers, bounds, d0, row0, row1, map, line);
+        }
     }
+}
+
+/// [`coverage_band`] for one line, x-major (`X`) or not.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn coverage_line<const X: bool>(
+    res: i64,
+    layers: usize,
+    bounds: &[f32],
+    d0: &[f32],
+    row0: i64,
+    row1: i64,
+    map: &mut [u32],
+    line: &Line,
+) {
+    let (k0, k1) = line.steps_in(row0, row1);
+    line.samples(k0, k1, |k, minor, mass, w| {
+        // The layer is chosen once per sample, behind the first depth of the texel the
+        // sample lies in (which the sample itself wrote to in the first pass, so it is
+        // never behind the sample), and both its texels get its coverage in that layer.
+        let Some((x, y)) = centre::<X>(res, k, minor) else { return };
+        let Some(&first) = d0.get((y * res + x) as usize) else { return };
+        let layer = layer_of(bounds, w - first);
+        let q = mass * COVERAGE_SCALE;
+        let v = minor - 0.5;
+        let m0 = floor_i(v);
+        let f = v - m0 as f32;
+        for (m, weight) in [(m0, 1.0 - f), (m0 + 1, f)] {
+            let (x, y) = if X { (i64::from(k), m) } else { (m, i64::from(k)) };
+            if (0..res).contains(&m) && (row0..row1).contains(&y) {
+                let c = &mut map[((y - row0) * res + x) as usize * layers + layer];
+                *c = c.saturating_add((q * weight + 0.5) as u32);
+            }
+        }
+    });
 }
 
 /// One chunk's segments, clipped to each face they cross and set up as lines, in every
