@@ -17,9 +17,11 @@
 //! provokes), its half width and colour interpolated along it (linearly on screen, where
 //! the GL interpolates colour with perspective), each fragment's coverage the overlap of
 //! the pixel's box with the strand (`covered`) and its colour the part of the fibre it
-//! sees (`seen_part`), blended `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` in `f32` (the GL's
-//! framebuffer holds half floats) where it is nearer than the background. Opaque strands
-//! (the seed's `NO_PIXEL_BLEND`) also write their depth.
+//! sees (`seen_part`), blended as `SRC_ALPHA, ONE_MINUS_SRC_ALPHA` would blend them, in
+//! `f32` (the GL's framebuffer holds half floats), where it is nearer than the background.
+//! The blend runs front to back (see [`WideLines::draw`]): the same sum, and pixels that
+//! the strands in front have made all but opaque skip the rest. Opaque strands (the
+//! seed's `NO_PIXEL_BLEND`) are painted back to front and also write their depth.
 
 use grsh_engine::glam::{Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
 use grsh_engine::{Image, Result};
@@ -52,6 +54,15 @@ fn prefetch<T>(value: &T) {
     #[cfg(not(target_arch = "x86_64"))]
     let _ = value;
 }
+
+/// A pixel while strands are blended: colour, window depth, and the transmittance of the
+/// strands blended so far (front to back; see [`WideLines::draw`]).
+type Pixel = [f32; 5];
+
+/// Below this transmittance a pixel takes no more strands: what lies behind can change
+/// it by at most this much of its brightest colour, under a tenth of an 8-bit level for
+/// colours up to one.
+const OPAQUE_ENOUGH: f32 = 1.0 / 4096.0;
 
 /// Segments set up per parallel task.
 const SEGMENTS_PER_TASK: usize = 2048;
@@ -316,16 +327,26 @@ impl WideLines<'_> {
         let eye = p.eye();
         let ppu = p.pixels_per_unit();
 
-        // Colour and window depth per pixel, in the GL's row order (row 0 the bottom).
-        let mut pixels = vec![[0.0f32; 4]; w * h];
+        // Per pixel, in the GL's row order (row 0 the bottom): blended strands go front to
+        // back, under what is there (colour `C += T·a·c`, transmittance `T *= 1 − a`), from
+        // black and `T = 1`, and the background is added last (`C + T·background`): the
+        // same sum as blending back to front over the background, but a pixel whose
+        // strands have let almost nothing through (`T` below [`OPAQUE_ENOUGH`]) skips the
+        // rest, most of the fragments of a full head of hair. Opaque strands (which write
+        // depth) are painted back to front over the background itself, `T = 0`.
+        let mut pixels: Vec<Pixel> = vec![[0.0, 0.0, 0.0, 0.0, if self.opaque { 0.0 } else { 1.0 }]; w * h];
         if let Some(bg) = background {
             let mut window = vec![0.0f32; w * h];
             p.window_depths(&bg.depth, &mut window);
+            let opaque = self.opaque;
             pixels.par_chunks_mut(w).enumerate().for_each(|(gl_row, row)| {
                 let y = h - 1 - gl_row;
                 for (x, px) in row.iter_mut().enumerate() {
-                    let c = bg.colour[y * w + x];
-                    *px = [c.x, c.y, c.z, window[y * w + x]];
+                    px[3] = window[y * w + x];
+                    if opaque {
+                        let c = bg.colour[y * w + x];
+                        (px[0], px[1], px[2]) = (c.x, c.y, c.z);
+                    }
                 }
             });
         }
@@ -365,14 +386,17 @@ impl WideLines<'_> {
             let row0 = (band * BAND_ROWS) as i32;
             let row1 = row0 + (rows.len() / w) as i32;
             let list = &binned[starts[band]..starts[band + 1]];
-            for (j, &i) in list.iter().enumerate() {
+            let n = list.len();
+            for j in 0..n {
+                // Blended strands front to back: the list backwards.
+                let at = |j: usize| if opaque { list.get(j) } else { n.checked_sub(j + 1).map(|j| &list[j]) };
                 // A band's segments lie all over the list (it is in depth order): ask for
                 // one a few ahead now, or each costs a wait on memory (a seventh of the
                 // face demo's blending time).
-                if let Some(&ahead) = list.get(j + PREFETCH_AHEAD) {
+                if let Some(&ahead) = at(j + PREFETCH_AHEAD) {
                     prefetch(&segments[ahead as usize]);
                 }
-                if let Some(s) = &segments[i as usize] {
+                if let Some(Some(s)) = at(j).map(|&i| &segments[i as usize]) {
                     draw_segment(s, rows, w, row0, row1, line_width, shaded, opaque, four_wide);
                 }
             }
@@ -383,7 +407,8 @@ impl WideLines<'_> {
             |(y, (colour, depth))| {
                 let row = &pixels[(h - 1 - y) * w..(h - y) * w];
                 for (x, px) in row.iter().enumerate() {
-                    colour[x] = Vec3::new(px[0], px[1], px[2]);
+                    let bg = background.map_or(Vec3::ZERO, |b| b.colour[y * w + x]);
+                    colour[x] = Vec3::new(px[0], px[1], px[2]) + px[4] * bg;
                     depth[x] = p.engine_depth(px[3], x as u32, y as u32);
                 }
             },
@@ -396,7 +421,7 @@ impl WideLines<'_> {
 #[allow(clippy::too_many_arguments)]
 fn draw_segment(
     s: &Segment,
-    rows: &mut [[f32; 4]],
+    rows: &mut [Pixel],
     w: usize,
     row0: i32,
     row1: i32,
@@ -438,15 +463,7 @@ fn draw_segment(
 /// lanes' steps are different columns (or rows), so no two write the same pixel.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn four_steps<const X: bool>(
-    s: &Segment,
-    rows: &mut [[f32; 4]],
-    w: usize,
-    row0: i32,
-    row1: i32,
-    line_width: f32,
-    k: i32,
-) {
+fn four_steps<const X: bool>(s: &Segment, rows: &mut [Pixel], w: usize, row0: i32, row1: i32, line_width: f32, k: i32) {
     let q = Quarters::new(s.quarters);
     let half_line = 0.5 * line_width;
     let across_step = if X { s.normal.y } else { s.normal.x } * s.inv_minor;
@@ -479,6 +496,27 @@ fn four_steps<const X: bool>(
     for j in 0..runs {
         let d = across;
         across += step;
+        // The lanes with a fragment here that is in front of the background and not yet
+        // behind enough strands to be hidden; none, and the step's arithmetic is skipped.
+        let mut live = [usize::MAX; 4];
+        let mut any = false;
+        for l in 0..4 {
+            let m = lo[l] + j;
+            if m > hi[l] {
+                continue;
+            }
+            let at =
+                if X { (m - row0) as usize * w + ks[l] as usize } else { (ks[l] - row0) as usize * w + m as usize };
+            let Some(px) = rows.get(at) else { continue };
+            if depth[l].partial_cmp(&px[3]) != Some(std::cmp::Ordering::Greater) || px[4] < OPAQUE_ENOUGH {
+                continue;
+            }
+            live[l] = at;
+            any = true;
+        }
+        if !any {
+            continue;
+        }
         // `covered`.
         let coverage = ((d + half_width).min(Vec4::splat(0.5)) - (d - half_width).max(Vec4::splat(-0.5)))
             .clamp(Vec4::ZERO, Vec4::ONE);
@@ -499,22 +537,12 @@ fn four_steps<const X: bool>(
         let (sr, sg, sb) = (seen(0) / total, seen(1) / total, seen(2) / total);
         let cov_alpha = alpha * coverage;
         for l in 0..4 {
-            let m = lo[l] + j;
-            if m > hi[l] {
-                continue;
-            }
-            let at =
-                if X { (m - row0) as usize * w + ks[l] as usize } else { (ks[l] - row0) as usize * w + m as usize };
-            let Some(px) = rows.get_mut(at) else { continue };
-            if depth[l].partial_cmp(&px[3]) != Some(std::cmp::Ordering::Greater) || coverage[l] <= 0.0 {
+            if live[l] == usize::MAX || coverage[l] <= 0.0 {
                 continue;
             }
             let seen = if total[l] > 1e-6 { Vec3::new(sr[l], sg[l], sb[l]) } else { q.mean };
             let rgb = Vec3::new(red[l], green[l], blue[l]) * seen;
-            let a = cov_alpha[l];
-            px[0] = rgb.x * a + px[0] * (1.0 - a);
-            px[1] = rgb.y * a + px[1] * (1.0 - a);
-            px[2] = rgb.z * a + px[2] * (1.0 - a);
+            under(&mut rows[live[l]], rgb, cov_alpha[l]);
         }
     }
 }
@@ -528,7 +556,7 @@ fn four_steps<const X: bool>(
 #[allow(clippy::too_many_arguments)]
 fn steps<const X: bool, const SHADED: bool>(
     s: &Segment,
-    rows: &mut [[f32; 4]],
+    rows: &mut [Pixel],
     w: usize,
     row0: i32,
     row1: i32,
@@ -576,20 +604,35 @@ fn steps<const X: bool, const SHADED: bool>(
             if depth.partial_cmp(&px[3]) != Some(std::cmp::Ordering::Greater) {
                 continue;
             }
+            if !opaque && px[4] < OPAQUE_ENOUGH {
+                continue;
+            }
             let coverage = covered(d, half_width);
             if coverage <= 0.0 {
                 continue;
             }
             let rgb = if SHADED { rgb * seen_part(d, inv_half, s.hsign, &q) } else { rgb };
             let a = alpha * coverage;
-            px[0] = rgb.x * a + px[0] * (1.0 - a);
-            px[1] = rgb.y * a + px[1] * (1.0 - a);
-            px[2] = rgb.z * a + px[2] * (1.0 - a);
             if opaque {
+                px[0] = rgb.x * a + px[0] * (1.0 - a);
+                px[1] = rgb.y * a + px[1] * (1.0 - a);
+                px[2] = rgb.z * a + px[2] * (1.0 - a);
                 px[3] = depth;
+            } else {
+                under(px, rgb, a);
             }
         }
     }
+}
+
+/// Blends colour `rgb` with alpha `a` under what pixel `px` holds (front to back).
+#[inline(always)]
+fn under(px: &mut Pixel, rgb: Vec3, a: f32) {
+    let t = px[4] * a;
+    px[0] += rgb.x * t;
+    px[1] += rgb.y * t;
+    px[2] += rgb.z * t;
+    px[4] *= 1.0 - a;
 }
 
 #[cfg(test)]

@@ -11,10 +11,11 @@
 //!   falloff {0, 0, 1} that is a physical point light of intensity `colour`, W/sr); the
 //!   frame's `ambient` is the radiance of every ray that escapes (a constant environment,
 //!   seen directly by camera rays that miss).
-//! - **Estimator**: at each vertex, next-event estimation to every point light and one
-//!   uniformly sampled direction of the environment; then a BSDF-sampled direction.
-//!   Environment light reached by BSDF sampling and by light sampling is weighted by the
-//!   power heuristic (multiple importance sampling). Russian roulette from `rr_depth`
+//! - **Estimator**: at each vertex, next-event estimation to one emitter chosen uniformly
+//!   among the point lights and the environment (as Mitsuba chooses: one shadow ray per
+//!   vertex; the environment's direction is uniform on the sphere); then a BSDF-sampled
+//!   direction. Environment light reached by BSDF sampling and by light sampling is
+//!   weighted by the power heuristic (multiple importance sampling). Russian roulette from `rr_depth`
 //!   vertices on (probability `min(max(throughput), 0.95)`), as Mitsuba.
 //! - **Depth**: `max_depth` counts path vertices as Mitsuba does: 1 shows only what camera
 //!   rays see of the environment, 2 adds direct lighting, 3 one bounce, and so on.
