@@ -764,6 +764,7 @@ impl LightMaps {
         let mut cum = [0.0f32; MAX_LAYERS as usize];
         let cum = &mut cum[..layers];
         let (mut depth, mut with_depth, mut total) = (0.0f32, 0.0f32, 0.0f32);
+        let mut cum4 = Vec4::ZERO;
         // The columns' weights once, not once a row; a product by 1/r, not a division, per
         // weight (every strand point looks up every light here).
         let inv_r = 1.0 / r;
@@ -789,14 +790,23 @@ impl LightMaps {
                     with_depth += k;
                 }
                 // A texel without a first depth of its own may still hold coverage that
-                // spilled from its neighbours' samples.
-                for (c, &o) in cum.iter_mut().zip(&face.opacity[t * layers..(t + 1) * layers]) {
-                    *c += k * o;
+                // spilled from its neighbours' samples. Four layers (the default) are
+                // summed in the lanes of a vector, kept in registers, rather than in memory.
+                let texel = &face.opacity[t * layers..(t + 1) * layers];
+                if layers == 4 {
+                    cum4 += Vec4::from_slice(texel) * k;
+                } else {
+                    for (c, &o) in cum.iter_mut().zip(texel) {
+                        *c += k * o;
+                    }
                 }
             }
         }
         if with_depth <= 0.0 {
             return 1.0;
+        }
+        if layers == 4 {
+            cum.copy_from_slice(&cum4.to_array());
         }
         for c in cum.iter_mut() {
             *c /= total;
