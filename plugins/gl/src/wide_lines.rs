@@ -547,8 +547,8 @@ fn four_steps<const X: bool>(s: &Segment, rows: &mut [Pixel], w: usize, row0: i3
     }
 }
 
-/// Steps `first ..= last` of [`draw_segment`] for an x-major segment (`X`: steps are columns, the wide line's
-/// fragments at a step a run of rows) or a y-major one, shaded with quarters across the
+/// Steps `first ..= last` of [`draw_segment`] for an x-major segment (`X`: steps are
+/// columns, the wide line's fragments at a step a run of rows) or a y-major one, shaded with quarters across the
 /// fibre (`SHADED`) or not: four loops, none testing which it is. What a step's
 /// fragments share (depth, half width, colour) is found once a step, and the offset
 /// across the strand moves by a constant from one fragment to the next.
