@@ -70,14 +70,31 @@ float tilted_lobe(float cos_i, float sin_i, float cos_o, float sin_o, float shif
 }
 
 // [F3]
-float schlick(float f0, float x) { return f0 + (1.0 - f0) * pow(1.0 - clamp(x, 0.0, 1.0), 5.0); }
+// Integer powers by products: llvmpipe turns pow() into an exp2 and a log2, which is
+// most of what a short function such as this one costs.
+float schlick(float f0, float x) {
+    float m = 1.0 - clamp(x, 0.0, 1.0);
+    float m2 = m * m;
+    return f0 + (1.0 - f0) * (m2 * m2 * m);
+}
+float pow20(float b) {
+    float b2 = b * b;
+    float b5 = b2 * b2 * b;
+    float b10 = b5 * b5;
+    return b10 * b10;
+}
+// Normal-incidence Fresnel reflectance.
+float fresnel0(float ior) {
+    float r = (ior - 1.0) / (ior + 1.0);
+    return r * r;
+}
 
 // [F2]
-float longitudinal_width(float beta) { return max(0.726 * beta + 0.812 * beta * beta + 3.7 * pow(beta, 20.0), 0.02); }
+float longitudinal_width(float beta) { return max(0.726 * beta + 0.812 * beta * beta + 3.7 * pow20(beta), 0.02); }
 
 // [F6]
 void attenuations(vec3 sigma_a, float ior, out vec3 a_f, out vec3 a_b, out vec3 big_a_b) {
-    float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
+    float f0 = fresnel0(ior);
     float a0 = 1.0 / ior;
     a_f = (1.0 - f0) * (1.0 - f0) * exp(-sigma_a * 2.0 * sqrt(1.0 - a0 * a0 / 4.0));
     a_b = vec3(f0) + (1.0 - f0) * (1.0 - f0) * f0 * exp(-sigma_a * 4.0 * sqrt(1.0 - 0.75 * a0 * a0));
@@ -90,7 +107,7 @@ float logistic_cdf(float x, float s) { return 1.0 / (1.0 + exp(-x / s)); }
 
 // [F4] TRT's azimuthal distribution (`trt_azimuth` in engine/src/fibre.rs).
 float trt_azimuth(float phi, float beta_n) {
-    float s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow(beta_n, 22.0));
+    float s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow20(beta_n) * beta_n * beta_n);
     const float c = 0.32;
     return (logistic_cdf(phi + c, s) - logistic_cdf(phi - c, s)) / (2.0 * c);
 }
@@ -129,24 +146,27 @@ struct Across {
     float s;
 };
 
+// asin(h) at the quarters' edges h = -1, -1/2, 0, 1/2, 1.
+const float ASIN_EDGES[5] = float[5](-0.5 * PI, -PI / 6.0, 0.0, PI / 6.0, 0.5 * PI);
+
 Across across_terms(float sin_o, float ior, float beta_n, vec3 sigma_a) {
     Across x;
-    x.s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow(beta_n, 22.0));
+    x.s = 0.626657 * (0.265 * beta_n + 1.194 * beta_n * beta_n + 5.372 * pow20(beta_n) * beta_n * beta_n);
     float cos_o = sqrt(max(1.0 - sin_o * sin_o, 1e-4));
     float eta_p = sqrt(max(ior * ior - sin_o * sin_o, 1e-4)) / cos_o;
     float sin_t = sin_o / ior;
     float cos_t = sqrt(max(1.0 - sin_t * sin_t, 1e-4));
-    float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
+    float f0 = fresnel0(ior);
     for (int e = 0; e < 5; e++) {
         float h = -1.0 + 0.5 * float(e);
-        x.gamma_o[e] = asin(h);
+        x.gamma_o[e] = ASIN_EDGES[e];
         x.gamma_t[e] = asin(clamp(h / eta_p, -1.0, 1.0));
     }
     for (int k = 0; k < 4; k++) {
         float h = -0.75 + 0.5 * float(k);
         float f = schlick(f0, cos_o * sqrt(1.0 - h * h));
-        float g_t = asin(clamp(h / eta_p, -1.0, 1.0));
-        vec3 t = exp(-sigma_a * (2.0 * cos(g_t) / cos_t));
+        float sg = clamp(h / eta_p, -1.0, 1.0);
+        vec3 t = exp(-sigma_a * (2.0 * sqrt(1.0 - sg * sg) / cos_t));
         x.a_r[k] = f;
         x.a_tt[k] = (1.0 - f) * (1.0 - f) * t;
         x.a_trt[k] = x.a_tt[k] * f * t;
@@ -215,7 +235,7 @@ vec3 radiance(vec3 sigma_a, float roughness, float tilt, float ior, float beta_n
     float m_tt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -tilt, 0.25 * v0);
     float m_trt = tilted_lobe(cos_i, sin_i, cos_o, sin_o, -4.0 * tilt, 4.0 * v0);
     // [F3], [F4]
-    float f0 = pow((ior - 1.0) / (ior + 1.0), 2.0);
+    float f0 = fresnel0(ior);
     float n_r = 0.25 * cos_half_phi * schlick(f0, sqrt(max(0.5 + 0.5 * dot(l, v), 0.0)));
     float eta_p = 1.19 / cos_d + 0.36 * cos_d;
     float a = 1.0 / eta_p;
