@@ -764,15 +764,17 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
             let t = Instant::now();
             let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
             times[k].push(snap + t.elapsed().as_secs_f64());
-            stages[k] = out.stages;
+            stages[k].push(out.stages);
         }
     }
     for (k, &(_, label, target, _)) in lit.iter().enumerate() {
         let times = &mut times[k];
         times.sort_by(f64::total_cmp);
-        let list: Vec<String> = stages[k].iter().map(|(n, s)| format!("{n} {:.0} ms", s * 1e3)).collect();
+        // Each stage's best over the runs: on a shared machine one run's figures swing by
+        // tens of milliseconds, and a stage's least time is what the code costs.
+        let list: Vec<String> = stage_bests(&stages[k]).iter().map(|(n, s)| format!("{n} {:.0} ms", s * 1e3)).collect();
         println!(
-            "{label}: {:.3} s best / {:.3} s median{}; last run: {}",
+            "{label}: {:.3} s best / {:.3} s median{}; each stage's best: {}",
             times[0],
             times[times.len() / 2],
             if target.is_empty() { String::new() } else { format!(" (target {target})") },
@@ -781,4 +783,17 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
     }
     println!("load average after: {}", load_average());
     Ok(())
+}
+
+/// The least time of each named stage over several runs' stage lists, in the order the
+/// stages first appear (a stage missing from some runs counts where it ran).
+fn stage_bests(runs: &[Vec<(&'static str, f64)>]) -> Vec<(&'static str, f64)> {
+    let mut best: Vec<(&'static str, f64)> = Vec::new();
+    for &(name, seconds) in runs.iter().flatten() {
+        match best.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, s)) => *s = s.min(seconds),
+            None => best.push((name, seconds)),
+        }
+    }
+    best
 }
