@@ -416,6 +416,27 @@ impl StrandLighting<'_> {
     /// The light `li` sends to point `p` on a strand of `radius` (world units), or `None`
     /// where none arrives.
     pub fn light(&self, li: usize, p: Vec3, radius: f32, shadow_rays: &mut u64) -> Option<LightSample> {
+        let hair = if self.shadows_on { self.hair_visibility(li, p, radius) } else { 1.0 };
+        self.light_through(li, p, radius, hair, shadow_rays)
+    }
+
+    /// What the shadow providers (the hair) let through from light `li` to point `p` on
+    /// a strand of `radius`: the product of their strand visibilities.
+    #[inline]
+    pub fn hair_visibility(&self, li: usize, p: Vec3, radius: f32) -> f32 {
+        self.providers.iter().map(|s| s.strand_visibility(li, p, radius)).product::<f32>()
+    }
+
+    /// [`StrandLighting::light`] with the hair's visibility `hair` already known (from
+    /// [`StrandLighting::hair_visibility`], or between two points that were looked up).
+    pub fn light_through(
+        &self,
+        li: usize,
+        p: Vec3,
+        radius: f32,
+        hair: f32,
+        shadow_rays: &mut u64,
+    ) -> Option<LightSample> {
         let offset = strand_ray_offset(p, radius);
         let light = &self.lights[li];
         let to_light = light.position.as_vec3() - p;
@@ -433,7 +454,7 @@ impl StrandLighting<'_> {
         // the shadow ray is not traced, which on the face demo is most of the points
         // behind the head. Elsewhere a multiple-scattering model sees at least
         // `min_transmittance`.
-        let v: f32 = self.providers.iter().map(|s| s.strand_visibility(li, p, radius)).product::<f32>();
+        let v = hair;
         if v <= 0.0 {
             return None;
         }
@@ -730,6 +751,16 @@ fn gpu_model<'s>(shader: &'s dyn StrandShader, compositor: &dyn StrandCompositor
     shader.gpu_model().filter(|m| compositor.gpu_models().contains(m) && lights <= MAX_GPU_LIGHTS)
 }
 
+/// How close (as a ratio) the hair's transmittance at two strand points two apart must be
+/// for the point between them to take theirs rather than look itself up
+/// ([`joint_visibility`]). At 0.7 their optical depths differ by at most 0.36, and the
+/// point between takes their mean. On the face demo's Hair Lighting this left the image
+/// within 0.007 levels of every point looked up (6 at most) and took the stage from 80–85
+/// to 71–74 ms; taking every point between from its neighbours (64 ms) moved it by 0.05
+/// levels on average, up to 10, in the deep hair, where the multiple scattering term reads
+/// small transmittances.
+const CLOSE_VISIBILITY: f32 = 0.7;
+
 /// Whether a strand point is worth lighting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Seen {
@@ -849,6 +880,7 @@ fn joint_visibility(
                 let mut at = 0;
                 let mut rays = 0;
                 let mut seen = Vec::new();
+                let mut hair_vis: Vec<f32> = Vec::new();
                 for &s in strands {
                     let strand = curves.strand(s);
                     let n = strand.len();
@@ -868,18 +900,49 @@ fn joint_visibility(
                     if let Some((blocks, reach)) = hidden {
                         mark_hidden(blocks, *reach, &points[range.clone()], &radii[range.clone()], &mut seen);
                     }
-                    let dest = points[range.clone()].iter().zip(&radii[range.clone()]).zip(&mut vis[range]);
-                    for (j, ((p, r), t)) in dest.enumerate() {
-                        if hidden.is_some() && seen[j] == Seen::Hidden {
-                            // Left unlit: no segment of this point is drawn.
-                            *t = [0; 4];
-                            continue;
+                    let (pts, rs) = (&points[range.clone()], &radii[range.clone()]);
+                    let lit = |j: usize| hidden.is_none() || seen[j] != Seen::Hidden;
+                    vis[range.clone()].fill([0; 4]);
+                    // A point has four bytes, one per light (`gpu_model` allows no more).
+                    for li in 0..lighting.lights.len().min(MAX_GPU_LIGHTS) {
+                        // The hair's shadow is looked up at every other point and the ends.
+                        // A point between two whose transmittances are within
+                        // `CLOSE_VISIBILITY` of each other takes halfway between their
+                        // optical depths (the geometric mean of the transmittances; their
+                        // mean would light a point between a shadowed neighbour and a lit
+                        // one); the others are looked up. The maps' filter is some three
+                        // texels wide, and consecutive points lie about a texel apart in
+                        // them, so where the neighbours agree the lookup between is close
+                        // to that, and the lookups are most of this stage. The shadow rays
+                        // (the head's sharp shadow) are traced at every point.
+                        hair_vis.clear();
+                        hair_vis.extend((0..n).map(|j| {
+                            let looked_up = j % 2 == 0 || j + 1 == n;
+                            if looked_up && lit(j) && lighting.shadows_on {
+                                lighting.hair_visibility(li, pts[j], rs[j])
+                            } else {
+                                1.0
+                            }
+                        }));
+                        if lighting.shadows_on {
+                            for j in (1..n.saturating_sub(1)).step_by(2) {
+                                // Hidden neighbours were not looked up: a lit point between
+                                // them looks itself up.
+                                let (a, b) = (hair_vis[j - 1], hair_vis[j + 1]);
+                                let near = lit(j - 1) && lit(j + 1) && a.min(b) >= CLOSE_VISIBILITY * a.max(b);
+                                hair_vis[j] = match (lit(j), near) {
+                                    (false, _) => 1.0,
+                                    (true, true) => (a * b).sqrt(),
+                                    (true, false) => lighting.hair_visibility(li, pts[j], rs[j]),
+                                };
+                            }
                         }
-                        // A point has four bytes, one per light (`gpu_model` allows no more).
-                        for (li, b) in t.iter_mut().enumerate().take(lighting.lights.len()) {
-                            *b = lighting
-                                .light(li, *p, *r, &mut rays)
-                                .map_or(0, |l| transmittance_byte(l.transmittance));
+                        for (j, t) in vis[range.clone()].iter_mut().enumerate() {
+                            if lit(j) {
+                                t[li] = lighting
+                                    .light_through(li, pts[j], rs[j], hair_vis[j], &mut rays)
+                                    .map_or(0, |l| transmittance_byte(l.transmittance));
+                            }
                         }
                     }
                 }
