@@ -602,7 +602,34 @@ const ENDS: usize = 10;
 
 /// What the GPU shading wrote, read back: per point the colour averaged across the fibre
 /// and the packed quarters.
-pub(crate) type Shaded = (Vec<[f32; 4]>, Vec<[u32; 4]>);
+/// What the GPU shading wrote for each point (its colour averaged across the fibre and its
+/// packed quarters), read in place: both buffers stay mapped for reading until this is
+/// dropped. Nothing may use the two buffers meanwhile; the CPU's lines only read them.
+pub(crate) struct Shaded<'c> {
+    ctx: &'c GlContext,
+    /// The two buffers, and whether each is mapped.
+    buffers: [(u32, bool); 2],
+    pub colours: &'c [[f32; 4]],
+    pub quarters: &'c [[u32; 4]],
+}
+
+impl Drop for Shaded<'_> {
+    fn drop(&mut self) {
+        if !self.buffers.iter().any(|b| b.1) || self.ctx.make_current().is_err() {
+            return;
+        }
+        // SAFETY: the context is current and the buffers marked were mapped by
+        // `read_shaded`; the slices into them are not used past this point (they borrow
+        // `self`). A mapping for reading loses nothing if the GL reports it lost.
+        unsafe {
+            for (b, _) in self.buffers.iter().filter(|b| b.1) {
+                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, *b);
+                gl::UnmapBuffer(gl::SHADER_STORAGE_BUFFER);
+            }
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
+        }
+    }
+}
 
 /// Draws strands as anti-aliased ribbons with their width, shading them first on the GPU
 /// when they come with [`grsh_engine::GpuStrandShading`].
@@ -823,25 +850,44 @@ impl<'c> RibbonDrawer<'c> {
 
     /// What `shade` wrote for the strands' `n` points: each one's colour averaged across
     /// the fibre and its packed quarters (points of no drawn segment hold whatever the
-    /// buffers held).
-    pub fn read_shaded(&self, n: usize) -> Result<Shaded> {
+    /// buffers held), mapped rather than copied: a copy was 32 bytes a point on one thread
+    /// (21 MB for the face demo) while the other core waited.
+    pub fn read_shaded(&self, n: usize) -> Result<Shaded<'_>> {
         self.ctx.make_current()?;
-        let mut colours = vec![[0.0f32; 4]; n];
-        let mut quarters = vec![[0u32; 4]; n];
-        if n > 0 {
-            // SAFETY: the context is current; `shade` gave both buffers 16 bytes per
-            // point for these `n` points, and the vectors have room for them.
-            unsafe {
-                gl::MemoryBarrier(gl::BUFFER_UPDATE_BARRIER_BIT);
-                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED]);
-                gl::GetBufferSubData(gl::SHADER_STORAGE_BUFFER, 0, (16 * n) as isize, colours.as_mut_ptr().cast());
-                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, self.buffers.buffers[SHADED_BINS]);
-                gl::GetBufferSubData(gl::SHADER_STORAGE_BUFFER, 0, (16 * n) as isize, quarters.as_mut_ptr().cast());
-                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
-            }
+        let ids = [self.buffers.buffers[SHADED], self.buffers.buffers[SHADED_BINS]];
+        let mut out = Shaded { ctx: self.ctx, buffers: ids.map(|b| (b, false)), colours: &[], quarters: &[] };
+        if n == 0 {
+            return Ok(out);
         }
-        self.ctx.check_error("reading the GPU shading back")?;
-        Ok((colours, quarters))
+        let mut mapped = [std::ptr::null_mut::<std::ffi::c_void>(); 2];
+        // SAFETY: the context is current; `shade` gave both buffers 16 bytes per point for
+        // these `n` points. Each is mapped once, for reading; a null pointer (a failed
+        // map) is refused below before any slice is made.
+        unsafe {
+            gl::MemoryBarrier(gl::BUFFER_UPDATE_BARRIER_BIT | gl::CLIENT_MAPPED_BUFFER_BARRIER_BIT);
+            for ((b, is_mapped), ptr) in out.buffers.iter_mut().zip(&mut mapped) {
+                gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, *b);
+                *ptr = gl::MapBufferRange(gl::SHADER_STORAGE_BUFFER, 0, (16 * n) as isize, gl::MAP_READ_BIT);
+                *is_mapped = !ptr.is_null();
+            }
+            gl::BindBuffer(gl::SHADER_STORAGE_BUFFER, 0);
+        }
+        if mapped.iter().any(|p| p.is_null() || (*p as usize) % 16 != 0) {
+            // Whatever was mapped is unmapped as `out` is dropped.
+            drop(out);
+            return Err(backend_error(format!(
+                "the GL could not map the GPU shading for reading: {}",
+                self.ctx.check_error("mapping").err().map_or("no error reported".to_string(), |e| e.to_string())
+            )));
+        }
+        // SAFETY: both pointers are non-null, 16-byte aligned and point to `16 * n` bytes
+        // that stay mapped, and unchanged, until `out` is dropped; the slices borrow it.
+        unsafe {
+            out.colours = std::slice::from_raw_parts(mapped[0].cast::<[f32; 4]>(), n);
+            out.quarters = std::slice::from_raw_parts(mapped[1].cast::<[u32; 4]>(), n);
+        }
+        self.ctx.check_error("mapping the GPU shading for reading")?;
+        Ok(out)
     }
 
     /// Draws `segments` sorted segments as wide lines, with the colours `shade` wrote
@@ -1359,7 +1405,7 @@ impl<'c> HairPass<'c> {
             };
             let t = Instant::now();
             let (colours, quarters) = match &shaded {
-                Some((c, q)) => (c.as_slice(), Some(q.as_slice())),
+                Some(s) => (s.colours, Some(s.quarters)),
                 None => (strands.colours.as_slice(), None),
             };
             let image = crate::wide_lines::WideLines {

@@ -197,12 +197,12 @@ fn across_sign(m: &Mat4, eye: Vec3, viewport: Vec2, p0: Vec3, p1: Vec3, radius: 
 }
 
 /// About how many bytes drawing `segments` segments of `points` shaded points on a
-/// `width` × `height` image takes here: the set-up segments and their bands (a segment
-/// touches a band or two), the pixels with the background's window depths, and the
-/// shading read back. The hair pass leaves frames past the memory budget to the GL.
+/// `width` × `height` image takes here: the set-up segments, their rows and their bands
+/// (a segment touches a band or two), the pixels with the background's window depths, and
+/// the shading read back. The hair pass leaves frames past the memory budget to the GL.
 pub(crate) fn memory_bytes(segments: usize, points: usize, width: u32, height: u32) -> f64 {
     let pixels = f64::from(width) * f64::from(height);
-    segments as f64 * (size_of::<Option<Segment>>() as f64 + 8.0) + pixels * 20.0 + points as f64 * 32.0
+    segments as f64 * (size_of::<Option<Segment>>() as f64 + 16.0) + pixels * 20.0 + points as f64 * 32.0
 }
 
 impl WideLines<'_> {
@@ -354,8 +354,11 @@ impl WideLines<'_> {
         // Set up, in the order given, each in its own slot (an indexed collect: no lists
         // of parts to join and copy); then each band's segments, in that order. The order
         // is back to front, so each segment's points, radii, colours and quarters lie
-        // anywhere in memory: they are asked for a few segments ahead.
+        // anywhere in memory: they are asked for a few segments ahead. Each segment's rows
+        // come out beside it, so that the band sort (on one thread) reads 8 bytes a segment
+        // rather than the whole set-up segments.
         let mut segments: Vec<Option<Segment>> = Vec::new();
+        let mut spans: Vec<(i32, i32)> = Vec::new();
         let order = self.order;
         order
             .par_iter()
@@ -365,19 +368,15 @@ impl WideLines<'_> {
                 if let Some(&ahead) = order.get(j + PREFETCH_AHEAD) {
                     self.prefetch_segment(ahead as usize);
                 }
-                self.segment(i as usize, &m, eye, size, ppu)
+                let s = self.segment(i as usize, &m, eye, size, ppu);
+                let span = s.as_ref().map_or((0, -1), |s| (s.row_min, s.row_max));
+                (s, span)
             })
-            .collect_into_vec(&mut segments);
+            .unzip_into_vecs(&mut segments, &mut spans);
         let mut binned = Vec::new();
-        let starts = bands::sort_into_bands(
-            &segments,
-            h.div_ceil(BAND_ROWS),
-            BAND_ROWS,
-            |s| s.as_ref().map_or((0, -1), |s| (s.row_min, s.row_max)),
-            |i, _| i as u32,
-            0,
-            &mut binned,
-        );
+        let starts =
+            bands::sort_into_bands(&spans, h.div_ceil(BAND_ROWS), BAND_ROWS, |&r| r, |i, _| i as u32, 0, &mut binned);
+        drop(spans);
         let shaded = self.quarters.is_some();
         let line_width = self.line_width;
         let opaque = self.opaque;
