@@ -600,8 +600,6 @@ const SHADED_BINS: usize = 9;
 /// Per point, whether it starts (1) or ends (2) its strand: where ribbons join.
 const ENDS: usize = 10;
 
-/// What the GPU shading wrote, read back: per point the colour averaged across the fibre
-/// and the packed quarters.
 /// What the GPU shading wrote for each point (its colour averaged across the fibre and its
 /// packed quarters), read in place: both buffers stay mapped for reading until this is
 /// dropped. Nothing may use the two buffers meanwhile; the CPU's lines only read them.
@@ -609,8 +607,21 @@ pub(crate) struct Shaded<'c> {
     ctx: &'c GlContext,
     /// The two buffers, and whether each is mapped.
     buffers: [(u32, bool); 2],
-    pub colours: &'c [[f32; 4]],
-    pub quarters: &'c [[u32; 4]],
+    colours: &'c [[f32; 4]],
+    quarters: &'c [[u32; 4]],
+}
+
+impl Shaded<'_> {
+    /// Each point's colour averaged across the fibre; borrowed from `self`, so that no
+    /// slice of the mapping outlives it.
+    pub fn colours(&self) -> &[[f32; 4]] {
+        self.colours
+    }
+
+    /// Each point's packed quarters, borrowed as [`Shaded::colours`].
+    pub fn quarters(&self) -> &[[u32; 4]] {
+        self.quarters
+    }
 }
 
 impl Drop for Shaded<'_> {
@@ -881,7 +892,8 @@ impl<'c> RibbonDrawer<'c> {
             )));
         }
         // SAFETY: both pointers are non-null, 16-byte aligned and point to `16 * n` bytes
-        // that stay mapped, and unchanged, until `out` is dropped; the slices borrow it.
+        // that stay mapped, and unchanged, until `out` is dropped; the fields are private
+        // and lent out only for as long as `out` is borrowed.
         unsafe {
             out.colours = std::slice::from_raw_parts(mapped[0].cast::<[f32; 4]>(), n);
             out.quarters = std::slice::from_raw_parts(mapped[1].cast::<[u32; 4]>(), n);
@@ -1405,7 +1417,7 @@ impl<'c> HairPass<'c> {
             };
             let t = Instant::now();
             let (colours, quarters) = match &shaded {
-                Some(s) => (s.colours, Some(s.quarters)),
+                Some(s) => (s.colours(), Some(s.quarters())),
                 None => (strands.colours.as_slice(), None),
             };
             let image = crate::wide_lines::WideLines {
