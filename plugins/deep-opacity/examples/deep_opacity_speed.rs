@@ -9,7 +9,7 @@ use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Instant;
 
-use grsh_deep_opacity::{DeepOpacityMaps, DeepOpacityOptions};
+use grsh_deep_opacity::{DeepOpacityMaps, DeepOpacityOptions, PASS_NAMES};
 use grsh_engine::cube_faces::FACE_NAMES;
 use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::{CurveSet, PointLight, ShadowProvider};
@@ -70,10 +70,12 @@ fn main() {
     );
 
     let mut times = Vec::new();
+    let mut pass_best = [f64::INFINITY; PASS_NAMES.len()];
     let mut maps = None;
     for _ in 0..reps.max(1) {
         let m = DeepOpacityMaps::build(&lights, &occluders, options).unwrap();
         times.push(m.build_seconds());
+        pass_best.iter_mut().zip(m.pass_seconds()).for_each(|(b, p)| *b = b.min(p));
         maps = Some(m);
     }
     let maps = maps.unwrap();
@@ -85,6 +87,8 @@ fn main() {
         times.len(),
         maps.segment_count() as f64 / times[0] / 1e6
     );
+    let passes: Vec<String> = PASS_NAMES.iter().zip(pass_best).map(|(n, t)| format!("{n} {:.1} ms", t * 1e3)).collect();
+    println!("each part's best: {}", passes.join(", "));
     println!("layer bounds behind the first hair: {:?}", maps.layer_bounds(0).unwrap());
     // A hash of every face's maps, bit for bit: a change to how the maps are built that
     // should not change them can be checked against the figure printed before it.

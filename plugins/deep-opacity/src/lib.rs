@@ -107,7 +107,7 @@ use grsh_engine::{
     ShadowProviderFactory, StageParams,
 };
 
-pub use maps::{DeepOpacityMaps, FaceMaps, COVERAGE_SCALE};
+pub use maps::{DeepOpacityMaps, FaceMaps, COVERAGE_SCALE, PASS_NAMES};
 
 /// The largest resolution accepted: beyond it six faces of several layers are gigabytes.
 pub const MAX_RESOLUTION: u32 = 8192;

@@ -165,7 +165,16 @@ struct LightMaps {
     /// The layers' bounds behind the first hair depth, `layers + 1` of them from 0.
     bounds: Vec<f32>,
     faces: [FaceMaps; FACE_COUNT],
+    /// Wall seconds of each part of the build, as [`PASS_NAMES`] names them.
+    passes: [f64; PASSES],
 }
+
+/// How many parts [`LightMaps::render`] times.
+const PASSES: usize = 5;
+/// The parts of a light's build, in order: fitting the view and projecting the points,
+/// binning the segments into bands, the first-depth pass, the coverage pass, and turning
+/// coverage into optical depth.
+pub const PASS_NAMES: [&str; PASSES] = ["setup", "binning", "depth", "coverage", "finish"];
 
 /// Which layer a sample `delta` behind the first hair depth adds to: the last one also
 /// takes everything deeper than the bounds.
@@ -597,6 +606,12 @@ impl Bins {
 
 impl LightMaps {
     fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands) -> LightMaps {
+        let mut passes = [0.0; PASSES];
+        let mut clock = Instant::now();
+        let mut lap = |pass: usize| {
+            passes[pass] = clock.elapsed().as_secs_f64();
+            clock = Instant::now();
+        };
         let res = options.resolution as usize;
         let layers = options.layers as usize;
         let near = near_depth(light);
@@ -631,6 +646,7 @@ impl LightMaps {
         // face demo's lights have 5 and 8 million), and it needs no memory.
         let rows = band_rows(res, layers);
         let bands = res.div_ceil(rows);
+        lap(0);
         // 0. Which segments reach which band, clipped to the faces they cross.
         let chunks = bin_chunks(hair);
         let bins: Vec<Bins> = hair
@@ -654,6 +670,7 @@ impl LightMaps {
             })
             .collect();
         let reached: [bool; FACE_COUNT] = std::array::from_fn(|f| bins.iter().any(|b| b.reached[f]));
+        lap(1);
         let band_texels = rows * res;
         let r = res as i64;
         let band_of = |band: usize| {
@@ -670,6 +687,7 @@ impl LightMaps {
                 depth_band(r, row0, row1, map, &b.lines[face * bands + band]);
             }
         });
+        lap(2);
 
         // 2. Coverage per layer behind that depth, in fixed point.
         let mut coverage: [Vec<u32>; FACE_COUNT] =
@@ -681,6 +699,7 @@ impl LightMaps {
                 coverage_band(r, layers, &bounds, d0, row0, row1, map, &b.lines[face * bands + band]);
             }
         });
+        lap(3);
         drop(bins);
 
         // Finished: optical depth of the layers up to each one.
@@ -701,7 +720,8 @@ impl LightMaps {
             let opacity: Vec<f32> = c.into_iter().map(f32::from_bits).collect();
             FaceMaps { depth: if opacity.is_empty() { Vec::new() } else { d }, opacity }
         });
-        LightMaps { light, near, view, bounds, faces }
+        lap(4);
+        LightMaps { light, near, view, bounds, faces, passes }
     }
 
     /// Optical depth in front of `delta` behind the first hair, for a texel (or a
@@ -898,6 +918,16 @@ impl DeepOpacityMaps {
     /// Wall seconds [`DeepOpacityMaps::build`] took, all lights together.
     pub fn build_seconds(&self) -> f64 {
         self.build_seconds
+    }
+
+    /// Wall seconds of each part of the build (named by [`PASS_NAMES`]), all lights
+    /// together, for benchmarks that say where the build's time goes.
+    pub fn pass_seconds(&self) -> [f64; PASSES] {
+        let mut sum = [0.0; PASSES];
+        for l in &self.lights {
+            sum.iter_mut().zip(&l.passes).for_each(|(s, p)| *s += p);
+        }
+        sum
     }
 
     /// The layers' bounds behind the first hair depth for light `light`, in world units
