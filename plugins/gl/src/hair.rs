@@ -1219,6 +1219,8 @@ pub struct HairPass<'c> {
     ribbons: RibbonDrawer<'c>,
     background: BackgroundLoader<'c>,
     framebuffer: Option<Framebuffer<'c>>,
+    /// The CPU's lines' buffers, kept between frames (see [`crate::wide_lines::Scratch`]).
+    scratch: crate::wide_lines::Scratch,
     /// Blend the lines (`true`, the seed's default), or draw them opaque with depth writes
     /// (`false`, the seed's `NO_PIXEL_BLEND`).
     pub blend: bool,
@@ -1296,6 +1298,7 @@ impl<'c> HairPass<'c> {
             ribbons: RibbonDrawer::new(ctx)?,
             background: BackgroundLoader::new(ctx)?,
             framebuffer: None,
+            scratch: crate::wide_lines::Scratch::default(),
             blend: true,
             near: DEFAULT_NEAR,
             cull_hidden: true,
@@ -1430,8 +1433,9 @@ impl<'c> HairPass<'c> {
                 line_width,
                 opaque: !self.blend,
                 four_wide: true,
+                skip_hidden: true,
             }
-            .draw(input.background)?;
+            .draw(input.background, &mut self.scratch)?;
             timings.draw_seconds = t.elapsed().as_secs_f64();
             return Ok(HairOutput { image, timings });
         }

@@ -23,6 +23,8 @@
 //! the strands in front have made all but opaque skip the rest. Opaque strands (the
 //! seed's `NO_PIXEL_BLEND`) are painted back to front and also write their depth.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use grsh_engine::glam::{Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
 use grsh_engine::{Image, Result};
 use rayon::prelude::*;
@@ -88,6 +90,35 @@ pub(crate) struct WideLines<'a> {
     /// Shaded, blended strands four steps at a time (the same bits; off only to check
     /// that in the tests).
     pub four_wide: bool,
+    /// Blended segments whose tiles are all opaque enough passed over (see [`Tiles`]; the
+    /// same bits; off only to check that in the tests).
+    pub skip_hidden: bool,
+}
+
+/// The draw's largest buffers, kept from one frame to the next by whoever draws frame
+/// after frame (the hair pass): the face demo's set-up segments are some 90 MB, and
+/// allocating them afresh each frame had the kernel fault in and clear every page again,
+/// 15–20 ms of a 100 ms draw on two cores. Only their capacity is kept; each draw writes
+/// them whole before reading them.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    segments: Vec<Option<Segment>>,
+    spans: Vec<(i32, i32)>,
+    binned: Vec<u32>,
+    pixels: Vec<Pixel>,
+    /// How many segments' parts in a band the last draw passed over as hidden.
+    hidden: usize,
+}
+
+impl Scratch {
+    /// Gives back memory a much larger frame left behind.
+    fn trim(&mut self, segments: usize, pixels: usize) {
+        if self.segments.capacity() > 2 * segments {
+            *self = Scratch::default();
+        } else if self.pixels.capacity() > 2 * pixels {
+            self.pixels = Vec::new();
+        }
+    }
 }
 
 /// A segment set up for stepping along its major axis: step `k` (a column for an x-major
@@ -115,6 +146,61 @@ struct Segment {
     last: i32,
     row_min: i32,
     row_max: i32,
+    /// The columns its fragments may lie in (for a y-major segment a pixel more each way
+    /// than its centre line and half its width reach, as `row_min ..= row_max` for an
+    /// x-major one).
+    col_min: i32,
+    col_max: i32,
+}
+
+/// Pixels on a side of the tiles whose opacity a band keeps count of.
+const TILE: usize = 4;
+
+/// How many pixels of each `TILE` × `TILE` tile of a band are opaque enough to take no
+/// more strands (or lie outside the image): a segment all of whose tiles are full is
+/// hidden, and is passed over without stepping through its fragments, which would all
+/// be refused one by one. On the face demo's Hair Lighting two thirds of the segments a
+/// band is given lie behind hair that has already made their pixels opaque.
+struct Tiles {
+    full: Vec<u8>,
+    across: usize,
+}
+
+impl Tiles {
+    /// The tiles of a band `rows` rows high of an image `w` pixels wide, none full.
+    fn new(w: usize, rows: usize) -> Tiles {
+        let across = w.div_ceil(TILE);
+        let mut full = vec![0u8; across * rows.div_ceil(TILE)];
+        // Pixels beyond the image's right edge or the band's last row count as full.
+        for (t, f) in full.iter_mut().enumerate() {
+            let (tx, ty) = (t % across, t / across);
+            let inside = (w - tx * TILE).min(TILE) * (rows - ty * TILE).min(TILE);
+            *f = (TILE * TILE - inside) as u8;
+        }
+        Tiles { full, across }
+    }
+
+    /// One more pixel (column `x`, row `y` of the band) opaque enough.
+    #[inline(always)]
+    fn mark(&mut self, x: usize, y: usize) {
+        if let Some(f) = self.full.get_mut(y / TILE * self.across + x / TILE) {
+            *f += 1;
+        }
+    }
+
+    /// Whether every pixel of columns `x0 ..= x1` and band rows `y0 ..= y1` is opaque
+    /// enough (by whole tiles).
+    #[inline(always)]
+    fn all_full(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> bool {
+        // An empty range is never hidden.
+        if x0 > x1 || y0 > y1 {
+            return false;
+        }
+        (y0 / TILE..=y1 / TILE).all(|ty| {
+            let row = self.full.get(ty * self.across..(ty + 1) * self.across).unwrap_or_default();
+            row.get(x0 / TILE..=x1 / TILE).is_some_and(|r| r.iter().all(|&f| f as usize == TILE * TILE))
+        })
+    }
 }
 
 /// [`bands::floor`] and [`bands::ceil`] as the `i32`s this module counts pixels in.
@@ -289,6 +375,14 @@ impl WideLines<'_> {
         if row_min > row_max {
             return None;
         }
+        let (col_min, col_max) = if x_major {
+            (first, last)
+        } else {
+            (floor(sa.x.min(sb.x) - half_w - 1.0).max(0), ceil(sa.x.max(sb.x) + half_w + 1.0).min(size.x as i32 - 1))
+        };
+        if col_min > col_max {
+            return None;
+        }
         let half = |r: f32, w: f32| if w > 1e-6 { r * pixels_per_unit / w } else { 0.0 };
         let (ha, hb) = (half(ra, a.w), half(rb, b.w));
         let (ka, kb) = if self.opaque { (ka.xyz().extend(1.0), kb.xyz().extend(1.0)) } else { (ka, kb) };
@@ -314,12 +408,14 @@ impl WideLines<'_> {
             last,
             row_min,
             row_max,
+            col_min,
+            col_max,
         })
     }
 
     /// Blends the segments over `background` (colour, and depth along each pixel's ray;
     /// black and infinitely far without one) into a new image.
-    pub fn draw(&self, background: Option<&Image>) -> Result<Image> {
+    pub fn draw(&self, background: Option<&Image>, scratch: &mut Scratch) -> Result<Image> {
         let p = self.projection;
         let (w, h) = (p.width as usize, p.height as usize);
         let size = Vec2::new(w as f32, h as f32);
@@ -334,7 +430,11 @@ impl WideLines<'_> {
         // strands have let almost nothing through (`T` below [`OPAQUE_ENOUGH`]) skips the
         // rest, most of the fragments of a full head of hair. Opaque strands (which write
         // depth) are painted back to front over the background itself, `T = 0`.
-        let mut pixels: Vec<Pixel> = vec![[0.0, 0.0, 0.0, 0.0, if self.opaque { 0.0 } else { 1.0 }]; w * h];
+        scratch.trim(self.order.len(), w * h);
+        let Scratch { segments, spans, binned, pixels, hidden } = scratch;
+        let passed_over = AtomicUsize::new(0);
+        pixels.clear();
+        pixels.resize(w * h, [0.0, 0.0, 0.0, 0.0, if self.opaque { 0.0 } else { 1.0 }]);
         if let Some(bg) = background {
             let mut window = vec![0.0f32; w * h];
             p.window_depths(&bg.depth, &mut window);
@@ -357,8 +457,6 @@ impl WideLines<'_> {
         // anywhere in memory: they are asked for a few segments ahead. Each segment's rows
         // come out beside it, so that the band sort (on one thread) reads 8 bytes a segment
         // rather than the whole set-up segments.
-        let mut segments: Vec<Option<Segment>> = Vec::new();
-        let mut spans: Vec<(i32, i32)> = Vec::new();
         let order = self.order;
         order
             .par_iter()
@@ -372,20 +470,21 @@ impl WideLines<'_> {
                 let span = s.as_ref().map_or((0, -1), |s| (s.row_min, s.row_max));
                 (s, span)
             })
-            .unzip_into_vecs(&mut segments, &mut spans);
-        let mut binned = Vec::new();
+            .unzip_into_vecs(segments, spans);
         let starts =
-            bands::sort_into_bands(&spans, h.div_ceil(BAND_ROWS), BAND_ROWS, |&r| r, |i, _| i as u32, 0, &mut binned);
-        drop(spans);
+            bands::sort_into_bands(spans, h.div_ceil(BAND_ROWS), BAND_ROWS, |&r| r, |i, _| i as u32, 0, binned);
         let shaded = self.quarters.is_some();
         let line_width = self.line_width;
         let opaque = self.opaque;
         let four_wide = self.four_wide;
+        let skip_hidden = self.skip_hidden && !opaque;
         pixels.par_chunks_mut(BAND_ROWS * w).enumerate().for_each(|(band, rows)| {
             let row0 = (band * BAND_ROWS) as i32;
             let row1 = row0 + (rows.len() / w) as i32;
             let list = &binned[starts[band]..starts[band + 1]];
             let n = list.len();
+            let mut tiles = Tiles::new(w, rows.len() / w);
+            let mut skipped = 0;
             for j in 0..n {
                 // Blended strands front to back: the list backwards.
                 let at = |j: usize| if opaque { list.get(j) } else { n.checked_sub(j + 1).map(|j| &list[j]) };
@@ -396,10 +495,20 @@ impl WideLines<'_> {
                     prefetch(&segments[ahead as usize]);
                 }
                 if let Some(Some(s)) = at(j).map(|&i| &segments[i as usize]) {
-                    draw_segment(s, rows, w, row0, row1, line_width, shaded, opaque, four_wide);
+                    // Blended strands behind strands that have made every tile they reach
+                    // opaque enough: none of their fragments would be blended.
+                    let (y0, y1) = (s.row_min.max(row0) - row0, s.row_max.min(row1 - 1) - row0);
+                    let columns = (s.col_min.max(0) as usize, s.col_max.max(0) as usize);
+                    if skip_hidden && y0 <= y1 && tiles.all_full(columns, (y0.max(0) as usize, y1.max(0) as usize)) {
+                        skipped += 1;
+                        continue;
+                    }
+                    draw_segment(s, rows, &mut tiles, w, row0, row1, line_width, shaded, opaque, four_wide);
                 }
             }
+            passed_over.fetch_add(skipped, Ordering::Relaxed);
         });
+        *hidden = passed_over.into_inner();
 
         let mut image = Image::try_new(p.width, p.height)?;
         image.colour.par_chunks_mut(w).zip(image.depth.par_chunks_mut(w)).enumerate().for_each(
@@ -421,6 +530,7 @@ impl WideLines<'_> {
 fn draw_segment(
     s: &Segment,
     rows: &mut [Pixel],
+    tiles: &mut Tiles,
     w: usize,
     row0: i32,
     row1: i32,
@@ -439,9 +549,9 @@ fn draw_segment(
         for g in 0..groups {
             let k = first + 4 * g;
             if s.x_major {
-                four_steps::<true>(s, rows, w, row0, row1, line_width, k);
+                four_steps::<true>(s, rows, tiles, w, row0, row1, line_width, k);
             } else {
-                four_steps::<false>(s, rows, w, row0, row1, line_width, k);
+                four_steps::<false>(s, rows, tiles, w, row0, row1, line_width, k);
             }
         }
         first + 4 * groups
@@ -449,10 +559,10 @@ fn draw_segment(
         first
     };
     match (s.x_major, shaded) {
-        (true, true) => steps::<true, true>(s, rows, w, row0, row1, line_width, opaque, first, last),
-        (true, false) => steps::<true, false>(s, rows, w, row0, row1, line_width, opaque, first, last),
-        (false, true) => steps::<false, true>(s, rows, w, row0, row1, line_width, opaque, first, last),
-        (false, false) => steps::<false, false>(s, rows, w, row0, row1, line_width, opaque, first, last),
+        (true, true) => steps::<true, true>(s, rows, tiles, w, row0, row1, line_width, opaque, first, last),
+        (true, false) => steps::<true, false>(s, rows, tiles, w, row0, row1, line_width, opaque, first, last),
+        (false, true) => steps::<false, true>(s, rows, tiles, w, row0, row1, line_width, opaque, first, last),
+        (false, false) => steps::<false, false>(s, rows, tiles, w, row0, row1, line_width, opaque, first, last),
     }
 }
 
@@ -462,7 +572,16 @@ fn draw_segment(
 /// lanes' steps are different columns (or rows), so no two write the same pixel.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn four_steps<const X: bool>(s: &Segment, rows: &mut [Pixel], w: usize, row0: i32, row1: i32, line_width: f32, k: i32) {
+fn four_steps<const X: bool>(
+    s: &Segment,
+    rows: &mut [Pixel],
+    tiles: &mut Tiles,
+    w: usize,
+    row0: i32,
+    row1: i32,
+    line_width: f32,
+    k: i32,
+) {
     let q = Quarters::new(s.quarters);
     let half_line = 0.5 * line_width;
     let across_step = if X { s.normal.y } else { s.normal.x } * s.inv_minor;
@@ -541,7 +660,9 @@ fn four_steps<const X: bool>(s: &Segment, rows: &mut [Pixel], w: usize, row0: i3
             }
             let seen = if total[l] > 1e-6 { Vec3::new(sr[l], sg[l], sb[l]) } else { q.mean };
             let rgb = Vec3::new(red[l], green[l], blue[l]) * seen;
-            under(&mut rows[live[l]], rgb, cov_alpha[l]);
+            if under(&mut rows[live[l]], rgb, cov_alpha[l]) {
+                tiles.mark(live[l] % w, live[l] / w);
+            }
         }
     }
 }
@@ -556,6 +677,7 @@ fn four_steps<const X: bool>(s: &Segment, rows: &mut [Pixel], w: usize, row0: i3
 fn steps<const X: bool, const SHADED: bool>(
     s: &Segment,
     rows: &mut [Pixel],
+    tiles: &mut Tiles,
     w: usize,
     row0: i32,
     row1: i32,
@@ -617,21 +739,23 @@ fn steps<const X: bool, const SHADED: bool>(
                 px[1] = rgb.y * a + px[1] * (1.0 - a);
                 px[2] = rgb.z * a + px[2] * (1.0 - a);
                 px[3] = depth;
-            } else {
-                under(px, rgb, a);
+            } else if under(px, rgb, a) {
+                tiles.mark(at % w, at / w);
             }
         }
     }
 }
 
-/// Blends colour `rgb` with alpha `a` under what pixel `px` holds (front to back).
+/// Blends colour `rgb` with alpha `a` under what pixel `px` holds (front to back), and
+/// says whether that made it opaque enough (a pixel is only blended into while it is not).
 #[inline(always)]
-fn under(px: &mut Pixel, rgb: Vec3, a: f32) {
+fn under(px: &mut Pixel, rgb: Vec3, a: f32) -> bool {
     let t = px[4] * a;
     px[0] += rgb.x * t;
     px[1] += rgb.y * t;
     px[2] += rgb.z * t;
     px[4] *= 1.0 - a;
+    px[4] < OPAQUE_ENOUGH
 }
 
 #[cfg(test)]
@@ -663,10 +787,22 @@ mod tests {
                 p += Vec3::new(reach * rnd(), reach * rnd(), 0.2 * rnd());
             }
         }
+        // A thick lock, twelve layers of 20 strands, whose back layers lie behind pixels
+        // the front ones have made opaque.
+        let lock = points.len();
+        for strand in 0..240 {
+            let (y, z) = (-0.5 + 0.05 * (strand % 20) as f32, -6.0 - 0.01 * (strand / 20) as f32);
+            for k in 0..4 {
+                if k < 3 {
+                    order.push(points.len() as u32);
+                }
+                points.push(Vec3::new(-0.6 + 0.4 * k as f32, y + 0.01 * rnd(), z));
+            }
+        }
         // Back to front is the caller's business; any fixed order will do here.
         order.reverse();
         let n = points.len();
-        let radii: Vec<f32> = (0..n).map(|i| 0.02 + 0.01 * (i % 5) as f32).collect();
+        let radii: Vec<f32> = (0..n).map(|i| if i >= lock { 0.15 } else { 0.02 + 0.01 * (i % 5) as f32 }).collect();
         let colours: Vec<[f32; 4]> = (0..n).map(|i| [0.2 + 0.1 * (i % 7) as f32, 0.3, 0.4, 0.7]).collect();
         let quarters: Vec<[u32; 4]> =
             (0..n).map(|i| [256 + i as u32 % 50, 300, 200 | (256 << 10), 256 << 20]).collect();
@@ -675,7 +811,7 @@ mod tests {
         for (i, d) in background.depth.iter_mut().enumerate() {
             *d = if i % 3 == 0 { 7.5 } else { f32::INFINITY };
         }
-        let draw = |threads: usize, opaque: bool, four_wide: bool| {
+        let draw = |threads: usize, opaque: bool, four_wide: bool, skip_hidden: bool| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             let lines = WideLines {
                 projection: &projection,
@@ -687,15 +823,23 @@ mod tests {
                 line_width: 4.0,
                 opaque,
                 four_wide,
+                skip_hidden,
             };
-            pool.install(|| lines.draw(Some(&background))).unwrap()
+            let mut scratch = Scratch::default();
+            let image = pool.install(|| lines.draw(Some(&background), &mut scratch)).unwrap();
+            (image, scratch.hidden)
         };
         for opaque in [false, true] {
-            let one = draw(1, opaque, true);
+            let (one, hidden) = draw(1, opaque, true, true);
             assert!(one.colour.iter().filter(|c| (**c - Vec3::splat(0.25)).length() > 0.01).count() > 1000);
-            // Four steps at a time or one by one, on any number of threads.
-            for (threads, four_wide) in [(2, true), (5, true), (1, false), (3, false)] {
-                let other = draw(threads, opaque, four_wide);
+            // Blended strands pile up until some lie wholly behind opaque pixels.
+            assert_eq!(hidden > 0, !opaque, "{hidden} segments passed over");
+            // Four steps at a time or one by one, on any number of threads, hidden
+            // segments passed over or not.
+            for (threads, four_wide, skip) in
+                [(2, true, true), (5, true, true), (1, false, true), (3, false, false), (2, true, false)]
+            {
+                let (other, _) = draw(threads, opaque, four_wide, skip);
                 assert!(
                     one.colour == other.colour
                         && one.depth.iter().zip(&other.depth).all(|(a, b)| a.to_bits() == b.to_bits())
