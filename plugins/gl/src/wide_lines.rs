@@ -159,8 +159,9 @@ const TILE: usize = 4;
 /// How many pixels of each `TILE` × `TILE` tile of a band are opaque enough to take no
 /// more strands (or lie outside the image): a segment all of whose tiles are full is
 /// hidden, and is passed over without stepping through its fragments, which would all
-/// be refused one by one. On the face demo's Hair Lighting two thirds of the segments a
-/// band is given lie behind hair that has already made their pixels opaque.
+/// be refused one by one. On the face demo's Hair Lighting two thirds of the segment
+/// parts a band is given blend nothing, and half of those (a third of all) lie wholly in
+/// full tiles.
 struct Tiles {
     full: Vec<u8>,
     across: usize,
