@@ -67,7 +67,24 @@ pub fn act_until<T>(
 /// A private X server on a free display number, stopped when dropped.
 pub struct Xvfb {
     pub display: String,
-    _server: Kill,
+    server: Kill,
+}
+
+impl Drop for Xvfb {
+    /// Asks the server to stop with SIGTERM first, so that it removes its socket and lock
+    /// file and its display number can be used again; `Kill` then reaps it, or kills it if
+    /// it has not gone within two seconds.
+    fn drop(&mut self) {
+        let pid = self.server.0.id().to_string();
+        let _ = Command::new("kill").args(["-TERM", &pid]).stderr(Stdio::null()).status();
+        let end = Instant::now() + Duration::from_secs(2);
+        while Instant::now() < end {
+            if let Ok(Some(_)) = self.server.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
 }
 
 impl Xvfb {
@@ -90,7 +107,13 @@ impl Xvfb {
         let display = format!(":{n}");
         let server = Kill(
             Command::new("Xvfb")
-                .args([&display, "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
+                // `-noreset`: by default an X server resets when its last client leaves, and
+                // the reset drops any client whose connection it has not yet answered, whose
+                // XOpenDisplay then fails. The readiness probe below and the window search
+                // in `App::launch` connect and leave again and again while the window is
+                // starting, so without it the window could land in a reset and exit with
+                // "Failed to open connection to X server" (seen twice in fresh-clone CI).
+                .args([&display, "-screen", "0", "1024x768x24", "-nolisten", "tcp", "-noreset"])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
@@ -111,7 +134,7 @@ impl Xvfb {
                 .filter(|s| s.success())
                 .map(drop)
         });
-        Xvfb { display, _server: server }
+        Xvfb { display, server }
     }
 
     pub fn xdotool(&self, args: &[&str]) -> String {
