@@ -5,8 +5,11 @@
 //! `cargo run --release -p grsh-gl --example hair_pass_speed`
 //!
 //! Prints, for each way of drawing, the median over the frames of the sort, upload, draw
-//! and readback times and the segments drawn per second of drawing; and, for the sort
-//! alone, the crate's radix sort against rayon's `par_sort_unstable` on the same keys.
+//! and readback times and the segments drawn per second of drawing; the `fibre` model's
+//! GPU shading pass and the CPU's wide lines on the same hair with a width (the face
+//! demo's Hair Lighting path on llvmpipe), best and median, for changes to `fibre.glsl`;
+//! and, for the sort alone, the crate's radix sort against rayon's `par_sort_unstable` on
+//! the same keys.
 //!
 //! Why the pass draws separate segments: blending needs back-to-front order *per
 //! segment* (strands cross each other in depth: a strand that hangs down the back of the
@@ -175,6 +178,60 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             first * 1e3,
         );
     }
+
+    // The face demo's Hair Lighting on this hair: strands with a width, shaded per point
+    // by the `fibre` model on the GPU (two lights, each point's transmittance varied),
+    // and on llvmpipe drawn as the CPU's wide lines. The shading pass's time is printed
+    // on its own, for changes to `fibre.glsl`.
+    let mut lit = strands_data.clone();
+    let n = lit.points.len();
+    lit.radii = vec![0.004; n];
+    for c in &mut lit.colours {
+        // Absorption (the GPU model reads σ_a where colours are) of a mid brown.
+        *c = [0.42, 0.69, 1.2, 0.9];
+    }
+    let ends: std::collections::HashSet<u32> =
+        (0..lit.strand_count()).map(|s| lit.strand_range(s).end as u32 - 1).collect();
+    let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+    lit.gpu = Some(grsh_engine::GpuStrandShading {
+        model: "fibre".into(),
+        eye: camera.eye.as_vec3(),
+        ambient: Vec3::splat(0.05),
+        lights: vec![
+            grsh_engine::PointLight {
+                position: DVec3::new(3.0, 4.0, 5.0),
+                colour: Vec3::splat(20.0),
+                falloff: [0.0, 0.0, 1.0],
+            },
+            grsh_engine::PointLight {
+                position: DVec3::new(-4.0, 2.0, -3.0),
+                colour: Vec3::splat(8.0),
+                falloff: [0.0, 0.0, 1.0],
+            },
+        ],
+        materials: vec![grsh_engine::fibre::FibreParams::new(None, Vec3::ONE)],
+        point_material: (0..n as u32).map(|i| if ends.contains(&i) { 1 << 31 } else { 0 }).collect(),
+        transmittance: (0..n).map(|_| [1 + (254.0 * rng.next()) as u8, 1 + (254.0 * rng.next()) as u8, 0, 0]).collect(),
+    });
+    let input = HairInput { strands: &lit, ..input };
+    pass.blend = true;
+    pass.strand_lines = grsh_gl::StrandLines::Cpu;
+    pass.render(&input)?;
+    let mut shade = Vec::new();
+    let mut draw = Vec::new();
+    for _ in 0..frames {
+        let out = pass.render(&input)?;
+        shade.push(out.timings.shade_seconds);
+        draw.push(out.timings.draw_seconds);
+    }
+    let best = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min) * 1e3;
+    println!(
+        "fibre on the GPU, CPU wide lines    gpu shading {:.1} ms best / {:.1} median  draw {:.1} ms best / {:.1} median",
+        best(&shade),
+        median(shade.clone()) * 1e3,
+        best(&draw),
+        median(draw.clone()) * 1e3
+    );
 
     // The sort alone: the crate's radix sort against a parallel comparison sort.
     let mut radix = Vec::new();
