@@ -9,7 +9,7 @@
 //! GPU shading pass and the CPU's wide lines on the same hair with a width (the face
 //! demo's Hair Lighting path on llvmpipe), best and median, for changes to `fibre.glsl`;
 //! and, for the sort alone, the crate's radix sort against rayon's `par_sort_unstable` on
-//! the same keys.
+//! the same keys. `HPS_FIBRE_ONLY=1` measures the fibre line alone.
 //!
 //! Why the pass draws separate segments: blending needs back-to-front order *per
 //! segment* (strands cross each other in depth: a strand that hangs down the back of the
@@ -145,7 +145,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut pass = HairPass::new(&ctx)?;
     println!("shaders: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
 
-    for (name, blend) in [("segments, blended (default)", true), ("segments, opaque (NO_PIXEL_BLEND)", false)] {
+    let modes = if std::env::var_os("HPS_FIBRE_ONLY").is_some() { 0 } else { 2 };
+    for (name, blend) in
+        [("segments, blended (default)", true), ("segments, opaque (NO_PIXEL_BLEND)", false)].into_iter().take(modes)
+    {
         pass.blend = blend;
         // A first frame compiles llvmpipe's shader variants and allocates; not counted.
         let first = Instant::now();

@@ -679,13 +679,15 @@ pub(crate) struct Buffers<'c> {
     ctx: &'c GlContext,
     pub vao: u32,
     pub buffers: Vec<u32>,
+    /// Texture names (buffer textures over some of `buffers`, see [`Buffers::add_textures`]).
+    pub textures: Vec<u32>,
 }
 
 impl<'c> Buffers<'c> {
     /// A vertex array and `n` buffer names.
     pub fn new(ctx: &'c GlContext, n: usize) -> Result<Buffers<'c>> {
         ctx.make_current()?;
-        let mut b = Buffers { ctx, vao: 0, buffers: vec![0; n] };
+        let mut b = Buffers { ctx, vao: 0, buffers: vec![0; n], textures: Vec::new() };
         // SAFETY: the context is current; the names are owned by `b`.
         unsafe {
             gl::GenVertexArrays(1, &mut b.vao);
@@ -694,6 +696,16 @@ impl<'c> Buffers<'c> {
             }
         }
         Ok(b)
+    }
+
+    /// `n` texture names more, deleted with the buffers.
+    pub fn add_textures(&mut self, n: usize) -> Result<()> {
+        self.ctx.make_current()?;
+        let at = self.textures.len();
+        self.textures.resize(at + n, 0);
+        // SAFETY: the context is current; `n` names are written into the new slots.
+        unsafe { gl::GenTextures(n as i32, self.textures[at..].as_mut_ptr()) };
+        Ok(())
     }
 }
 
@@ -706,6 +718,9 @@ impl Drop for Buffers<'_> {
                 gl::DeleteVertexArrays(1, &self.vao);
                 if !self.buffers.is_empty() {
                     gl::DeleteBuffers(self.buffers.len() as i32, self.buffers.as_ptr());
+                }
+                if !self.textures.is_empty() {
+                    gl::DeleteTextures(self.textures.len() as i32, self.textures.as_ptr());
                 }
             }
         }

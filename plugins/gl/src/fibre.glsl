@@ -5,13 +5,18 @@
 // keep the two in step (plugins/gl/tests/ribbons.rs compares them).
 #version 450 core
 layout(local_size_x = 64) in;
-layout(std430, binding = 0) readonly buffer Points { float pos[]; };
-layout(std430, binding = 1) readonly buffer Sigma { vec4 sigma_alpha[]; };
-layout(std430, binding = 4) readonly buffer Materials { uint point_material[]; };
-layout(std430, binding = 5) readonly buffer Transmittance { uint transmittance[]; };
+// What the pass reads, as buffer textures over the strands' buffers: llvmpipe fetches
+// texels of several invocations without a branch per invocation, where a storage
+// buffer read at an index that differs between invocations is a loop over them.
+// Per point: its position (after one unused point), absorption and alpha, material
+// word and light bytes; and the points to shade (those of the segments drawn),
+// `point_count` of them.
+uniform samplerBuffer point_texels;
+uniform samplerBuffer sigma_texels;
+uniform usamplerBuffer material_texels;
+uniform usamplerBuffer transmittance_texels;
+uniform usamplerBuffer list_texels;
 layout(std430, binding = 6) writeonly buffer Shaded { vec4 shaded[]; };
-// The points to shade (those of the segments drawn), `point_count` of them.
-layout(std430, binding = 8) readonly buffer List { uint shade_list[]; };
 // Per point, its colour in each quarter of the fibre's width (see `across_weights`) over
 // its averaged colour, packed (`pack_quarter`): `quarters[i][k]` for h in
 // [-1 + k/2, -1/2 + k/2].
@@ -34,7 +39,7 @@ const float D_F = 0.7;
 const float D_B = 0.7;
 
 // The points buffer starts with one unused point (see `RibbonDrawer::upload_strands`).
-vec3 P(uint i) { uint k = 3u * (i + 1u); return vec3(pos[k], pos[k + 1u], pos[k + 2u]); }
+vec3 P(uint i) { return texelFetch(point_texels, int(i + 1u)).xyz; }
 
 float gaussian(float s, float x) { return exp(-x * x / (2.0 * s * s)) / (s * sqrt(2.0 * PI)); }
 
@@ -389,14 +394,15 @@ void main() {
     if (k >= point_count) {
         return;
     }
-    uint i = shade_list[k];
-    uint word = point_material[i];
+    uint i = texelFetch(list_texels, int(k)).r;
+    uint word = texelFetch(material_texels, int(i)).r;
     vec4 m = material[word & 0xffffu];
     bool last = (word & 0x80000000u) != 0u;
     vec3 p = P(i);
     vec3 t = normalize(last ? p - P(i - 1u) : P(i + 1u) - p);
     vec3 v = normalize(eye - p);
-    vec3 sigma_a = sigma_alpha[i].rgb;
+    vec4 sigma_alpha = texelFetch(sigma_texels, int(i));
+    vec3 sigma_a = sigma_alpha.rgb;
     vec3 a_f, a_b, big_a_b;
     attenuations(sigma_a, m.z, a_f, a_b, big_a_b);
     // [F9]
@@ -408,7 +414,7 @@ void main() {
     vec3 b = across_len > 1e-8 ? across / across_len : vec3(0.0);
     Eye o = eye_terms(t, v, m.x, m.y, m.z, m.w);
     Across x = across_terms(o.sin_o, m.z, o.inv_s, sigma_a);
-    uint bytes = transmittance[i];
+    uint bytes = texelFetch(transmittance_texels, int(i)).r;
     for (int k = 0; k < light_count; k++) {
         uint byte = (bytes >> (8u * uint(k))) & 0xffu;
         if (byte == 0u) {
@@ -425,7 +431,7 @@ void main() {
             q[j] += lq[j];
         }
     }
-    float alpha = sigma_alpha[i].a;
+    float alpha = sigma_alpha.a;
     shaded[i] = vec4(c, alpha);
     uint packs[4];
     vec3 inv_c = 1.0 / max(c, vec3(1e-30));

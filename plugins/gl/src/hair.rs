@@ -594,6 +594,17 @@ const SHADED: usize = 6;
 const INDICES: usize = 7;
 /// The points the fibre pass shades: those of the segments drawn.
 const SHADE_LIST: usize = 8;
+/// The buffer textures the fibre shading pass reads (`fibre.glsl`): sampler, buffer and
+/// texel format, one texture unit each from 0. With storage buffers read instead, the
+/// pass on `hair_pass_speed`'s 850k points took 191–260 ms against 143–177 (best of 15
+/// frames, three rounds, llvmpipe on 2 cores).
+const FIBRE_TEXELS: [(&str, usize, u32); 5] = [
+    ("point_texels", POINTS, gl::RGB32F),
+    ("sigma_texels", COLOURS, gl::RGBA32F),
+    ("material_texels", MATERIALS, gl::R32UI),
+    ("transmittance_texels", TRANSMITTANCE, gl::R32UI),
+    ("list_texels", SHADE_LIST, gl::R32UI),
+];
 /// The GPU fibre model's colour per quarter of each fibre's width over its averaged
 /// colour (four RGB ratios a point).
 const SHADED_BINS: usize = 9;
@@ -690,7 +701,11 @@ impl<'c> RibbonDrawer<'c> {
                 "fibre shading",
                 &crate::fibre::FIBRE_CS.replace("QUARTER_PACKING", crate::fibre::QUARTER_PACKING),
             )?,
-            buffers: Buffers::new(ctx, 11)?,
+            buffers: {
+                let mut b = Buffers::new(ctx, 11)?;
+                b.add_textures(FIBRE_TEXELS.len())?;
+                b
+            },
             max_line_width: range[1],
         })
     }
@@ -810,6 +825,17 @@ impl<'c> RibbonDrawer<'c> {
         }
         self.ctx.make_current()?;
         let n = strands.points.len();
+        // Buffer textures have a size limit of their own (at least 65536 texels, 2^27 on
+        // llvmpipe and common GPUs): past it, fetches would read zeros.
+        let mut max_texels = 0;
+        // SAFETY: the context is current; one integer is written.
+        unsafe { gl::GetIntegerv(gl::MAX_TEXTURE_BUFFER_SIZE, &mut max_texels) };
+        if n + 1 > max_texels.max(0) as usize {
+            return Err(backend_error(format!(
+                "the hair has {n} points, more than this GL's buffer textures hold ({max_texels}) for GPU \
+                 strand shading; use fewer strands or a lower hair density"
+            )));
+        }
         let mut used = vec![false; n];
         for &i in order {
             used[i as usize] = true;
@@ -840,6 +866,14 @@ impl<'c> RibbonDrawer<'c> {
             gl::BufferData(gl::SHADER_STORAGE_BUFFER, (16 * n.max(1)) as isize, std::ptr::null(), gl::STREAM_COPY);
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, SHADED_BINS as u32, self.buffers.buffers[SHADED_BINS]);
             gl::UseProgram(p.id);
+            // The pass reads through buffer textures (see `fibre.glsl`), attached again
+            // each frame as the buffers' storage is.
+            for (u, &(name, buffer, format)) in FIBRE_TEXELS.iter().enumerate() {
+                gl::ActiveTexture(gl::TEXTURE0 + u as u32);
+                gl::BindTexture(gl::TEXTURE_BUFFER, self.buffers.textures[u]);
+                gl::TexBuffer(gl::TEXTURE_BUFFER, format, self.buffers.buffers[buffer]);
+                gl::Uniform1i(p.uniform(name), u as i32);
+            }
             gl::Uniform1ui(p.uniform("point_count"), list.len() as u32);
             gl::Uniform3fv(p.uniform("eye"), 1, g.eye.to_array().as_ptr());
             gl::Uniform3fv(p.uniform("ambient"), 1, g.ambient.to_array().as_ptr());
@@ -853,6 +887,10 @@ impl<'c> RibbonDrawer<'c> {
             gl::DispatchCompute(row as u32, groups.div_ceil(row) as u32, 1);
             gl::MemoryBarrier(gl::SHADER_STORAGE_BARRIER_BIT | gl::VERTEX_ATTRIB_ARRAY_BARRIER_BIT);
             gl::UseProgram(0);
+            for u in (0..FIBRE_TEXELS.len() as u32).rev() {
+                gl::ActiveTexture(gl::TEXTURE0 + u);
+                gl::BindTexture(gl::TEXTURE_BUFFER, 0);
+            }
             // The ribbons read the shaded colours where they read colours.
             gl::BindBufferBase(gl::SHADER_STORAGE_BUFFER, COLOURS as u32, self.buffers.buffers[SHADED]);
         }
