@@ -758,6 +758,7 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
     ];
     let mut times = vec![Vec::new(); lit.len()];
     let mut stages = vec![Vec::new(); lit.len()];
+    let mut parts = vec![Vec::new(); lit.len()];
     for i in 0..runs {
         for (k, &(mode, _, _, lines)) in lit.iter().enumerate() {
             let (f, snap) = frame(mode, 5.0 * i as f64, lines)?;
@@ -765,6 +766,7 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
             let out = f.render(w, h, &grsh_engine::progress::NoProgress).map_err(|e| e.to_string())?;
             times[k].push(snap + t.elapsed().as_secs_f64());
             stages[k].push(out.stages);
+            parts[k].push(out.stage_parts);
         }
     }
     for (k, &(_, label, target, _)) in lit.iter().enumerate() {
@@ -772,7 +774,20 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
         times.sort_by(f64::total_cmp);
         // Each stage's best over the runs: on a shared machine one run's figures swing by
         // tens of milliseconds, and a stage's least time is what the code costs.
-        let list: Vec<String> = stage_bests(&stages[k]).iter().map(|(n, s)| format!("{n} {:.0} ms", s * 1e3)).collect();
+        let list: Vec<String> = stage_bests(&stages[k])
+            .iter()
+            .map(|&(n, s)| {
+                // A stage's parts, each its own best, in brackets after it.
+                let runs: Vec<Vec<(&'static str, f64)>> =
+                    parts[k].iter().map(|run| run.iter().filter(|p| p.0 == n).map(|p| (p.1, p.2)).collect()).collect();
+                let sub: Vec<String> = stage_bests(&runs).iter().map(|(p, s)| format!("{p} {:.0}", s * 1e3)).collect();
+                if sub.is_empty() {
+                    format!("{n} {:.0} ms", s * 1e3)
+                } else {
+                    format!("{n} {:.0} ms ({})", s * 1e3, sub.join(", "))
+                }
+            })
+            .collect();
         println!(
             "{label}: {:.3} s best / {:.3} s median{}; each stage's best: {}",
             times[0],

@@ -358,6 +358,9 @@ pub struct Rendered {
     pub stats: RenderStats,
     /// Seconds per stage (shadows, ray tracing, hair lighting, sort, draw, ...).
     pub stages: Vec<(&'static str, f64)>,
+    /// Seconds of the parts of some stages, as (stage, part, seconds): the shadow
+    /// providers' build parts ([`ShadowProvider::build_parts`]) under `shadows`.
+    pub stage_parts: Vec<(&'static str, &'static str, f64)>,
     /// How this image is to be written: the plan's, except that under `transfer =
     /// 'auto'` hair drawn by a radiance strand shader (`fibre`) makes it sRGB.
     pub output: OutputSettings,
@@ -548,6 +551,7 @@ fn render_whole_frame(
         image: out.image,
         stats: out.stats,
         stages: vec![("render", out.stats.trace_seconds)],
+        stage_parts: Vec::new(),
         output: plan.output,
     })
 }
@@ -561,6 +565,7 @@ fn composited(
     progress: &dyn Progress,
 ) -> Result<Rendered> {
     let mut stages = Vec::new();
+    let mut stage_parts = Vec::new();
     let lit = plan.strand_shader.uses_lights();
     let shadows_on = lit && job.options.shadows;
 
@@ -575,8 +580,10 @@ fn composited(
         let start = Instant::now();
         let occluders: Vec<(Arc<CurveSet>, Mat4)> =
             parts.hair.iter().map(|(c, i)| (c.clone(), i.world_from_object.as_mat4())).collect();
-        providers.push(factory.build(job.lights, &occluders, params)?);
+        let provider = factory.build(job.lights, &occluders, params)?;
         stages.push(("shadows", start.elapsed().as_secs_f64()));
+        stage_parts.extend(provider.build_parts().into_iter().map(|(part, s)| ("shadows", part, s)));
+        providers.push(provider);
     }
 
     // 2. The surfaces' acceleration structure, built once: the joints' shadow rays need it,
@@ -651,7 +658,7 @@ fn composited(
     if plan.transfer_auto && plan.strand_shader.pixel_meaning() == crate::traits::PixelMeaning::Radiance {
         output.transfer = Transfer::Srgb;
     }
-    Ok(Rendered { image: out.image, stats, stages, output })
+    Ok(Rendered { image: out.image, stats, stages, stage_parts, output })
 }
 
 /// Refuses a frame whose per-occurrence copies of the hair would not fit the memory

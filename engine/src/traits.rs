@@ -155,6 +155,12 @@ pub trait ShadowProvider: Send + Sync {
         let _ = radius;
         self.visibility(light, point)
     }
+    /// The parts of the provider's build and the wall seconds each took, all lights
+    /// together, for benchmarks that say where the shadows' time goes (`grsh bench face`
+    /// prints them beside the `shadows` stage); none by default.
+    fn build_parts(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
 
 /// Builds [`ShadowProvider`]s for the lights of a render from geometry the ray tracer

@@ -954,6 +954,9 @@ impl ShadowProvider for DeepOpacityMaps {
         let radius = if radius.is_finite() { radius.max(0.0) } else { 0.0 };
         self.lights.get(light).map_or(1.0, |l| l.visibility(point, radius, self.own, &self.options))
     }
+    fn build_parts(&self) -> Vec<(&'static str, f64)> {
+        PASS_NAMES.into_iter().zip(self.pass_seconds()).collect()
+    }
 }
 
 /// What a straight strand's own linear splats across add to the lookup's tent filter of radius
