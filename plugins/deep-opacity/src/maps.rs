@@ -453,6 +453,33 @@ fn floor_i(x: f32) -> i64 {
     i - i64::from((i as f32) > x)
 }
 
+/// `x` truncated towards zero, for the per-sample steps: one instruction on x86-64 (SSE2's
+/// `cvttss2si`, which gives `i32::MIN` for NaN and anything out of range, where Rust's
+/// saturating `as` adds compares and moves for those cases). Callers take a result
+/// outside the map, as `i32::MIN` is, as nothing to draw; elsewhere `as` gives the same
+/// for numbers in range.
+#[inline(always)]
+fn trunc_i32(x: f32) -> i32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: SSE2 is part of every x86-64 target, so the intrinsics' one requirement,
+        // that the CPU has the feature, always holds; they touch no memory.
+        unsafe { std::arch::x86_64::_mm_cvttss_si32(std::arch::x86_64::_mm_set_ss(x)) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        x as i32
+    }
+}
+
+/// `⌊x⌋` for the per-sample steps (see [`trunc_i32`]): exact for `x` within ±2³¹, and
+/// outside the map otherwise.
+#[inline(always)]
+fn floor_sample(x: f32) -> i64 {
+    let i = trunc_i32(x);
+    i64::from(i) - i64::from((i as f32) > x)
+}
+
 /// `⌈x⌉` for finite `x` within ±2³¹, without a libm call.
 #[inline]
 fn ceil_i(x: f32) -> i64 {
@@ -500,7 +527,7 @@ fn band_tasks<T: Send>(maps: &mut [Vec<T>; FACE_COUNT], band_len: usize) -> Vec<
 /// map; `X` says whether the steps are columns (an x-major line) or rows.
 #[inline(always)]
 fn centre<const X: bool>(res: i64, k: i32, minor: f32) -> Option<(i64, i64)> {
-    let m = floor_i(minor);
+    let m = floor_sample(minor);
     (0..res).contains(&m).then(|| if X { (i64::from(k), m) } else { (m, i64::from(k)) })
 }
 
@@ -544,22 +571,36 @@ fn coverage_band(
     map: &mut [u32],
     lines: &[Line],
 ) {
+    // The layers' inner bounds in an array of fixed length, padded with NaN (which no
+    // depth, not even an infinite one, is at or behind): a sample's layer is then a count
+    // over a loop whose trip count the compiler knows and unrolls, three compares for the
+    // default four layers.
+    let mut inner = [f32::NAN; MAX_LAYERS as usize - 1];
+    for (i, &b) in inner.iter_mut().zip(&bounds[1..layers]) {
+        *i = b;
+    }
     for line in lines {
-        if line.x_major {
-            coverage_line::<true>(res, layers, bounds, d0, row0, row1, map, line);
-        } else {
-            coverage_line::<false>(res, layers, bounds, d0, row0, row1, map, line);
+        match (line.x_major, layers <= 4) {
+            (true, true) => coverage_line::<true, 3>(res, layers, &inner, d0, row0, row1, map, line),
+            (false, true) => coverage_line::<false, 3>(res, layers, &inner, d0, row0, row1, map, line),
+            (true, false) => {
+                coverage_line::<true, { MAX_LAYERS as usize - 1 }>(res, layers, &inner, d0, row0, row1, map, line)
+            }
+            (false, false) => {
+                coverage_line::<false, { MAX_LAYERS as usize - 1 }>(res, layers, &inner, d0, row0, row1, map, line)
+            }
         }
     }
 }
 
-/// [`coverage_band`] for one line, x-major (`X`) or not.
+/// [`coverage_band`] for one line, x-major (`X`) or not, with the first `INNER` of the
+/// layers' inner bounds `inner` counted to choose a sample's layer.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn coverage_line<const X: bool>(
+fn coverage_line<const X: bool, const INNER: usize>(
     res: i64,
     layers: usize,
-    bounds: &[f32],
+    inner: &[f32; MAX_LAYERS as usize - 1],
     d0: &[f32],
     row0: i64,
     row1: i64,
@@ -573,17 +614,20 @@ fn coverage_line<const X: bool>(
         // never behind the sample), and both its texels get its coverage in that layer.
         let Some((x, y)) = centre::<X>(res, k, minor) else { return };
         let Some(&first) = d0.get((y * res + x) as usize) else { return };
-        let layer = layer_of(bounds, w - first);
+        let delta = w - first;
+        let layer: usize = inner[..INNER].iter().map(|&b| usize::from(delta >= b)).sum();
         let q = mass * COVERAGE_SCALE;
         let v = minor - 0.5;
-        let m0 = floor_i(v);
+        let m0 = floor_sample(v);
         let f = v - m0 as f32;
         // The two texels written out rather than looped over.
         let mut splat = |m: i64, weight: f32| {
             let (x, y) = if X { (i64::from(k), m) } else { (m, i64::from(k)) };
             if (0..res).contains(&m) && (row0..row1).contains(&y) {
                 let c = &mut map[((y - row0) * res + x) as usize * layers + layer];
-                *c = c.saturating_add((q * weight + 0.5) as u32);
+                // A sample's mass is at most a texel² (see `Line::samples`), so the
+                // rounded fixed-point value is within 0 ..= 2²⁰ and truncates exactly.
+                *c = c.saturating_add(trunc_i32(q * weight + 0.5) as u32);
             }
         };
         splat(m0, 1.0 - f);
