@@ -402,9 +402,9 @@ impl Line {
 
     /// [`Line::samples`], with the steps of a line no wider across than a texel anywhere
     /// (its width is linear between its ends; most of the hair) taken in a loop of their
-    /// own, one sample a step. It pays for the depth pass's short per-sample work (a
-    /// fifth less time on the standard groom); the coverage pass, whose work is longer,
-    /// was slower with it.
+    /// own, one sample a step: on the standard groom a fifth less time for the depth
+    /// pass, and a fifteenth for the coverage pass (which was slower with it while its
+    /// per-sample work had a loop over the layers' bounds and saturating conversions).
     #[inline(always)]
     fn samples_thin_apart(&self, k0: i32, k1: i32, mut sample: impl FnMut(i32, f32, f32, f32)) {
         if 2.0 * self.half_extent <= 1.0 {
@@ -608,7 +608,7 @@ fn coverage_line<const X: bool, const INNER: usize>(
     line: &Line,
 ) {
     let (k0, k1) = line.steps_in(row0, row1);
-    line.samples(k0, k1, |k, minor, mass, w| {
+    line.samples_thin_apart(k0, k1, |k, minor, mass, w| {
         // The layer is chosen once per sample, behind the first depth of the texel the
         // sample lies in (which the sample itself wrote to in the first pass, so it is
         // never behind the sample), and both its texels get its coverage in that layer.
