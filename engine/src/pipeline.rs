@@ -457,11 +457,10 @@ impl StrandLighting<'_> {
         // the shadow ray is not traced, which on the face demo is most of the points
         // behind the head. Elsewhere a multiple-scattering model sees at least
         // `min_transmittance`.
-        let v = hair;
-        if v <= 0.0 {
+        if hair <= 0.0 {
             return None;
         }
-        let v = v.max(self.min_transmittance);
+        let v = hair.max(self.min_transmittance);
         if let Some(scene) = self.occluders {
             *shadow_rays += 1;
             if scene.occluded(&Ray { origin: p + l * offset, direction: l }, 0.0, d - 2.0 * offset) {

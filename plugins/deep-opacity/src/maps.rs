@@ -847,10 +847,6 @@ impl LightMaps {
         // a slope lit: its neighbours' first depths lie nearer and farther along the slope
         // and average to about its own, where each on its own would put the point behind
         // the hair of the nearer ones.
-        let mut cum = [0.0f32; MAX_LAYERS as usize];
-        let cum = &mut cum[..layers];
-        let (mut depth, mut with_depth, mut total) = (0.0f32, 0.0f32, 0.0f32);
-        let mut cum4 = Vec4::ZERO;
         // The columns' weights once, not once a row; a product by 1/r, not a division, per
         // weight (every strand point looks up every light here).
         let inv_r = 1.0 / r;
@@ -858,41 +854,29 @@ impl LightMaps {
         for (x, wx) in (x_lo..=x_hi).zip(wxs.iter_mut()) {
             *wx = 1.0 - (x as f32 + 0.5 - sx).abs() * inv_r;
         }
-        for y in y_lo..=y_hi {
-            let wy = 1.0 - (y as f32 + 0.5 - sy).abs() * inv_r;
-            if wy <= 0.0 {
-                continue;
-            }
-            for (x, &wx) in (x_lo..=x_hi).zip(&wxs) {
-                if wx <= 0.0 {
-                    continue;
+        let taps = Taps { face, res, layers, xs: (x_lo, x_hi), ys: (y_lo, y_hi), wxs: &wxs[..=x_hi - x_lo], sy, inv_r };
+        let mut cum = [0.0f32; MAX_LAYERS as usize];
+        let cum = &mut cum[..layers];
+        // Four layers (the default) are summed in the lanes of a vector, in registers: with
+        // the layers' sums in an array the loop kept them in memory, a store and a load a
+        // texel on the path from one texel to the next.
+        let (depth, with_depth, total) = if layers == 4 {
+            let (d, wd, t, c) = taps.gather(Vec4::ZERO, |c, texel, k| c + Vec4::from_slice(texel) * k);
+            cum.copy_from_slice(&c.to_array());
+            (d, wd, t)
+        } else {
+            let mut sums = [0.0f32; MAX_LAYERS as usize];
+            let (d, wd, t, c) = taps.gather(&mut sums, |c, texel, k| {
+                for (c, &o) in c.iter_mut().zip(texel) {
+                    *c += k * o;
                 }
-                let k = wx * wy;
-                let t = y * res + x;
-                total += k;
-                let d0 = face.depth[t];
-                if d0.is_finite() {
-                    depth += k * d0;
-                    with_depth += k;
-                }
-                // A texel without a first depth of its own may still hold coverage that
-                // spilled from its neighbours' samples. Four layers (the default) are
-                // summed in the lanes of a vector, kept in registers, rather than in memory.
-                let texel = &face.opacity[t * layers..(t + 1) * layers];
-                if layers == 4 {
-                    cum4 += Vec4::from_slice(texel) * k;
-                } else {
-                    for (c, &o) in cum.iter_mut().zip(texel) {
-                        *c += k * o;
-                    }
-                }
-            }
-        }
+                c
+            });
+            cum.copy_from_slice(&c[..layers]);
+            (d, wd, t)
+        };
         if with_depth <= 0.0 {
             return 1.0;
-        }
-        if layers == 4 {
-            cum.copy_from_slice(&cum4.to_array());
         }
         for c in cum.iter_mut() {
             *c /= total;
@@ -907,6 +891,53 @@ impl LightMaps {
         let own = options.absorption * own * (radius * iw * 2.0 * half * self.view.zoom()).min(MAX_WIDTH_TEXELS);
         let tau = self.optical_depth(cum, c.z - d0 * (1.0 + options.depth_bias), own);
         (-tau).exp().clamp(0.0, 1.0)
+    }
+}
+
+/// The texels a lookup's tent filter covers in one face: columns `xs` and rows `ys`
+/// (inclusive), the columns' weights `wxs`, and the point's row coordinate `sy`.
+struct Taps<'a> {
+    face: &'a FaceMaps,
+    res: usize,
+    layers: usize,
+    xs: (usize, usize),
+    ys: (usize, usize),
+    wxs: &'a [f32],
+    sy: f32,
+    inv_r: f32,
+}
+
+impl Taps<'_> {
+    /// The tent-weighted sums of the first depth (over texels that have one), of the
+    /// weights of those texels and of all the weights, and `add`'s fold of each texel's
+    /// layers with its weight, starting from `sums`.
+    #[inline(always)]
+    fn gather<A>(&self, mut sums: A, add: impl Fn(A, &[f32], f32) -> A) -> (f32, f32, f32, A) {
+        let (mut depth, mut with_depth, mut total) = (0.0f32, 0.0f32, 0.0f32);
+        for y in self.ys.0..=self.ys.1 {
+            let wy = 1.0 - (y as f32 + 0.5 - self.sy).abs() * self.inv_r;
+            if wy <= 0.0 {
+                continue;
+            }
+            let row = y * self.res;
+            for (x, &wx) in (self.xs.0..=self.xs.1).zip(self.wxs) {
+                if wx <= 0.0 {
+                    continue;
+                }
+                let k = wx * wy;
+                let t = row + x;
+                total += k;
+                let d0 = self.face.depth[t];
+                if d0.is_finite() {
+                    depth += k * d0;
+                    with_depth += k;
+                }
+                // A texel without a first depth of its own may still hold coverage that
+                // spilled from its neighbours' samples.
+                sums = add(sums, &self.face.opacity[t * self.layers..(t + 1) * self.layers], k);
+            }
+        }
+        (depth, with_depth, total, sums)
     }
 }
 
