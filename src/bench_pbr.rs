@@ -93,6 +93,35 @@ dr.eval(img); dr.sync_thread()
 mi.Bitmap(img, pixel_format=mi.Bitmap.PixelFormat.RGB).convert(component_format=mi.Struct.Type.Float32).write(out)
 "#;
 
+/// Traces the bench's curve rays through Mitsuba 3's own Embree scene of the same strands
+/// (a `linearcurve`, nothing else), on one thread as grsh's rate is measured: argv is the
+/// strand file and the rays (six little-endian f32 a ray: origin, direction). Prints
+/// `RATE rays_per_second hits`, the best of three after one that compiles the kernel.
+const MITSUBA_RATE_DRIVER: &str = r#"
+import sys, time, array
+strands, rays_path = sys.argv[1], sys.argv[2]
+import mitsuba as mi
+mi.set_variant('llvm_ad_rgb')
+import drjit as dr
+dr.set_thread_count(1)
+scene = mi.load_dict({'type': 'scene', 'hair': {'type': 'linearcurve', 'filename': strands}})
+a = array.array('f')
+a.frombytes(open(rays_path, 'rb').read())
+c = [mi.Float(list(a[i::6])) for i in range(6)]
+ray = mi.Ray3f(mi.Point3f(c[0], c[1], c[2]), mi.Vector3f(c[3], c[4], c[5]))
+n = len(a) // 6
+best, hits = float('inf'), 0
+for k in range(4):
+    t = time.perf_counter()
+    pi = scene.ray_intersect_preliminary(ray)
+    dr.eval(pi.t); dr.sync_thread()
+    e = time.perf_counter() - t
+    if k > 0 and e < best:
+        best = e
+    hits = int(dr.count(dr.isfinite(pi.t))[0])
+print('RATE', n / best, hits)
+"#;
+
 /// The Mitsuba version the references were made with and the bench installs.
 const MITSUBA_VERSION: &str = "3.9.1";
 /// Where Debian's libLLVM 19 (`apt-get install libllvm19`) puts the library Dr.Jit's
@@ -316,6 +345,41 @@ fn reference_scene(dir: &Path, name: &str) -> Result<BenchScene, String> {
 /// Camera rays through every pixel of `scene.json`'s camera, plus one ray in a random
 /// direction from just off each first hit: the mix of coherent and incoherent rays a
 /// path tracer traces.
+/// Mitsuba 3's closest-hit rate (rays a second on one thread) and hit count for `rays` on
+/// the curves of `strands` alone.
+fn mitsuba_ray_rate(python: &Path, strands: &Path, rays: &[Ray], scratch: &Path) -> Result<(f64, usize), String> {
+    let rays_path = scratch.join("rate-rays.bin");
+    let mut bytes = Vec::with_capacity(rays.len() * 24);
+    for r in rays {
+        for v in [r.origin.x, r.origin.y, r.origin.z, r.direction.x, r.direction.y, r.direction.z] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    std::fs::write(&rays_path, bytes).map_err(|e| format!("{}: {e}", rays_path.display()))?;
+    let driver = scratch.join("mitsuba_rate.py");
+    std::fs::write(&driver, MITSUBA_RATE_DRIVER).map_err(|e| format!("{}: {e}", driver.display()))?;
+    let out = mitsuba_command(python)
+        .arg(&driver)
+        .arg(strands)
+        .arg(&rays_path)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().find_map(|l| l.strip_prefix("RATE "));
+    let parsed = line.and_then(|l| {
+        let mut it = l.split_whitespace();
+        Some((it.next()?.parse::<f64>().ok()?, it.next()?.parse::<usize>().ok()?))
+    });
+    match (out.status.success(), parsed) {
+        (true, Some(p)) => Ok(p),
+        _ => {
+            let err = String::from_utf8_lossy(&out.stderr);
+            Err(format!("its rate driver failed ({}): {}", out.status, err.lines().last().unwrap_or("no message")))
+        }
+    }
+}
+
 fn rate_rays(json_path: &Path, scene: &dyn grsh_engine::TraceableScene) -> Result<Vec<Ray>, String> {
     let sc = reference::camera_of(json_path)?;
     let (w, h) = (sc.1, sc.2);
@@ -466,8 +530,18 @@ fn run_in(opts: &PbrOptions, scratch: &Path) -> Result<(), String> {
         let rays = rate_rays(&sc.json, &built)?;
         let [(ours, n_ours), (raw, n_raw)] =
             grsh_embree::rate::curve_ray_rates(&curves, &rays, 3).map_err(|e| e.to_string())?;
+        // Mitsuba's Embree on the very same rays: how fast the peer's ray tracing is on its
+        // own, which bounds how much faster than Mitsuba a path tracer tracing the same
+        // rays can be.
+        let theirs = match &mitsuba {
+            Ok(()) => match mitsuba_ray_rate(&python, &sc.strands, &rays, scratch) {
+                Ok((rate, hits)) => format!(", Mitsuba 3's Embree {:.2} M/s (hits {hits})", rate / 1e6),
+                Err(why) => format!(", Mitsuba 3's Embree not measured: {why}"),
+            },
+            Err(_) => String::new(),
+        };
         println!(
-            "curve rays, {} ({} segments, {} rays, 1 thread): grsh {:.2} M/s, bare Embree {:.2} M/s = {:.0} % (hits {} and {})",
+            "curve rays, {} ({} segments, {} rays, 1 thread): grsh {:.2} M/s, bare Embree {:.2} M/s = {:.0} % (hits {} and {}){theirs}",
             sc.name,
             curves.segment_count(),
             rays.len(),
