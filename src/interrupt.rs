@@ -3,6 +3,13 @@
 //! megabytes in one), then die of the same signal, so that a shell or a batch system sees
 //! the usual "killed by SIGINT" status.
 //!
+//! SIGPIPE does the same, as for `cat` or `yes`: `grsh --plugins | head -1` or a script
+//! printing into a pipe whose reader has gone ends quietly, killed by SIGPIPE. Rust's
+//! runtime ignores SIGPIPE, so that the write fails instead and `println!` panics ("failed
+//! printing to stdout: Broken pipe") with a backtrace. The handler for it, after its one
+//! `write(2)`, waits in `pause(2)` (also async-signal-safe) until the cleanup thread ends
+//! the process, so that the failed write never returns to the code that made it.
+//!
 //! A signal handler may call only async-signal-safe functions, and removing the
 //! temporaries takes a lock and allocates, so the work is split in two:
 //!
@@ -36,9 +43,20 @@ extern "C" fn on_signal(signal: libc::c_int) {
     }
 }
 
-/// Starts the cleanup thread and installs the handler for SIGINT, SIGTERM and SIGHUP.
-/// Signals that were ignored when grsh started (`nohup`, a shell's background job) stay
-/// ignored.
+extern "C" fn on_broken_pipe(signal: libc::c_int) {
+    on_signal(signal);
+    loop {
+        // SAFETY: pause(2) is async-signal-safe and takes no arguments.
+        unsafe {
+            libc::pause();
+        }
+    }
+}
+
+/// Starts the cleanup thread and installs the handlers for SIGINT, SIGTERM, SIGHUP and
+/// SIGPIPE. Signals that were ignored when grsh started (`nohup`, a shell's background
+/// job) stay ignored; SIGPIPE is always handled, since what ignores it is Rust's runtime
+/// (before `main`), not whoever started grsh.
 pub fn install() -> std::io::Result<()> {
     let mut fds = [0 as libc::c_int; 2];
     // SAFETY: `fds` has room for the two descriptors pipe2 writes.
@@ -53,16 +71,21 @@ pub fn install() -> std::io::Result<()> {
     }
     std::thread::Builder::new().name("grsh-signals".into()).spawn(move || wait_for_signal(read_end))?;
     PIPE_WRITE.store(write_end, Ordering::Relaxed);
-    for signal in SIGNALS {
-        // SAFETY: plain sigaction calls with a zeroed, then filled, struct; the handler
-        // is an `extern "C" fn(c_int)` that only calls write(2).
+    let handlers = SIGNALS.map(|s| (s, on_signal as extern "C" fn(libc::c_int)));
+    for (signal, handler) in handlers.into_iter().chain([(libc::SIGPIPE, on_broken_pipe as extern "C" fn(libc::c_int))])
+    {
+        // SAFETY: plain sigaction calls with a zeroed, then filled, struct; the handlers
+        // are `extern "C" fn(c_int)`s that only call write(2) and pause(2).
         unsafe {
             let mut old: libc::sigaction = std::mem::zeroed();
-            if libc::sigaction(signal, std::ptr::null(), &mut old) == 0 && old.sa_sigaction == libc::SIG_IGN {
+            if signal != libc::SIGPIPE
+                && libc::sigaction(signal, std::ptr::null(), &mut old) == 0
+                && old.sa_sigaction == libc::SIG_IGN
+            {
                 continue;
             }
             let mut action: libc::sigaction = std::mem::zeroed();
-            action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+            action.sa_sigaction = handler as libc::sighandler_t;
             action.sa_flags = libc::SA_RESTART;
             libc::sigemptyset(&mut action.sa_mask);
             if libc::sigaction(signal, &action, std::ptr::null_mut()) != 0 {

@@ -507,3 +507,33 @@ fn inputs_that_are_not_files_say_what_they_are() {
     let out = run_ok(s.path(), &["odd.lua"]);
     assert!(String::from_utf8_lossy(&out.stdout).contains("loaded"), "{}", stderr(&out));
 }
+
+/// `grsh … | head -1`: once the reader has gone, grsh ends quietly, killed by SIGPIPE as
+/// `cat` would be, without a panic's message and backtrace; a script's `print` into the
+/// pipe ends it the same way. The reader is closed before grsh starts, so the first write
+/// meets it.
+#[test]
+fn a_closed_stdout_pipe_ends_grsh_by_sigpipe_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let s = Scratch::new("sigpipe");
+    s.write("loop.lua", "for i = 1, 1e9 do print(i) end\n");
+    for args in [&["--plugins"][..], &["loop.lua"][..]] {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = grsh()
+            .current_dir(s.path())
+            .args(args)
+            .stdout(Stdio::from(writer))
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.signal(),
+            Some(13),
+            "grsh {args:?} should die of SIGPIPE: {:?} {}",
+            out.status,
+            stderr(&out)
+        );
+        assert_eq!(stderr(&out), "", "grsh {args:?} printed to stderr");
+    }
+}
