@@ -342,9 +342,6 @@ fn reference_scene(dir: &Path, name: &str) -> Result<BenchScene, String> {
     })
 }
 
-/// Camera rays through every pixel of `scene.json`'s camera, plus one ray in a random
-/// direction from just off each first hit: the mix of coherent and incoherent rays a
-/// path tracer traces.
 /// Mitsuba 3's closest-hit rate (rays a second on one thread) and hit count for `rays` on
 /// the curves of `strands` alone.
 fn mitsuba_ray_rate(python: &Path, strands: &Path, rays: &[Ray], scratch: &Path) -> Result<(f64, usize), String> {
@@ -380,6 +377,9 @@ fn mitsuba_ray_rate(python: &Path, strands: &Path, rays: &[Ray], scratch: &Path)
     }
 }
 
+/// Camera rays through every pixel of `scene.json`'s camera, plus one ray in a random
+/// direction from just off each first hit: the mix of coherent and incoherent rays a
+/// path tracer traces.
 fn rate_rays(json_path: &Path, scene: &dyn grsh_engine::TraceableScene) -> Result<Vec<Ray>, String> {
     let sc = reference::camera_of(json_path)?;
     let (w, h) = (sc.1, sc.2);

@@ -30,7 +30,17 @@ use std::sync::atomic::{AtomicI32, Ordering};
 /// The pipe's write end, for the handler; -1 until [`install`] has made it.
 static PIPE_WRITE: AtomicI32 = AtomicI32::new(-1);
 
-const SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
+/// A signal grsh handles, its handler, and whether an ignored disposition at start-up is
+/// kept (the user's `nohup` or background job). SIGPIPE's is Rust's runtime's, not the
+/// user's, so it is always replaced.
+type Handled = (libc::c_int, extern "C" fn(libc::c_int), bool);
+
+const HANDLED: [Handled; 4] = [
+    (libc::SIGINT, on_signal, true),
+    (libc::SIGTERM, on_signal, true),
+    (libc::SIGHUP, on_signal, true),
+    (libc::SIGPIPE, on_broken_pipe, false),
+];
 
 extern "C" fn on_signal(signal: libc::c_int) {
     let fd = PIPE_WRITE.load(Ordering::Relaxed);
@@ -54,9 +64,7 @@ extern "C" fn on_broken_pipe(signal: libc::c_int) {
 }
 
 /// Starts the cleanup thread and installs the handlers for SIGINT, SIGTERM, SIGHUP and
-/// SIGPIPE. Signals that were ignored when grsh started (`nohup`, a shell's background
-/// job) stay ignored; SIGPIPE is always handled, since what ignores it is Rust's runtime
-/// (before `main`), not whoever started grsh.
+/// SIGPIPE ([`HANDLED`]).
 pub fn install() -> std::io::Result<()> {
     let mut fds = [0 as libc::c_int; 2];
     // SAFETY: `fds` has room for the two descriptors pipe2 writes.
@@ -71,14 +79,12 @@ pub fn install() -> std::io::Result<()> {
     }
     std::thread::Builder::new().name("grsh-signals".into()).spawn(move || wait_for_signal(read_end))?;
     PIPE_WRITE.store(write_end, Ordering::Relaxed);
-    let handlers = SIGNALS.map(|s| (s, on_signal as extern "C" fn(libc::c_int)));
-    for (signal, handler) in handlers.into_iter().chain([(libc::SIGPIPE, on_broken_pipe as extern "C" fn(libc::c_int))])
-    {
+    for (signal, handler, keep_ignored) in HANDLED {
         // SAFETY: plain sigaction calls with a zeroed, then filled, struct; the handlers
         // are `extern "C" fn(c_int)`s that only call write(2) and pause(2).
         unsafe {
             let mut old: libc::sigaction = std::mem::zeroed();
-            if signal != libc::SIGPIPE
+            if keep_ignored
                 && libc::sigaction(signal, std::ptr::null(), &mut old) == 0
                 && old.sa_sigaction == libc::SIG_IGN
             {
