@@ -686,6 +686,21 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
         load_average()
     );
     println!("face scene: {source}");
+    // The frames render on this thread's GL context; which device that is sets the
+    // target the lit frame is held to: 0.4 s on the llvmpipe software rasteriser, 60
+    // frames a second on a GPU.
+    let gpu = match grsh_gl::thread_context() {
+        Ok(ctx) => {
+            println!(
+                "GL device: {} ({}; {})",
+                ctx.renderer(),
+                ctx.version(),
+                if ctx.is_software() { "the software rasteriser" } else { "a GPU" }
+            );
+            !ctx.is_software()
+        }
+        Err(e) => return Err(format!("the face benchmark needs an OpenGL 4.5 device: {e}")),
+    };
 
     // Interactive frames: what one step of a drag costs — the Lua callback's frame (the
     // scene snapshot), the render on the window's render thread, the 8-bit conversion the
@@ -752,7 +767,7 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
 
     // The lit frames, a run of each in turn; Hair Lighting also with GL_LINES.
     let lit = [
-        ("hair", "Hair Lighting", "≤ 0.4 s", "auto"),
+        ("hair", "Hair Lighting", if gpu { "≥ 60 fps on a GPU" } else { "≤ 0.4 s on llvmpipe" }, "auto"),
         ("hair", "  the same with strand_lines = \"gl\"", "", "gl"),
         ("raytrace", "Ray Trace", "", "auto"),
     ];
@@ -789,9 +804,10 @@ fn face(args: &BenchArgs, bundle: &Bundle, registry: Arc<Registry>, base: Sessio
             })
             .collect();
         println!(
-            "{label}: {:.3} s best / {:.3} s median{}; each stage's best: {}",
+            "{label}: {:.3} s best / {:.3} s median = {:.1} fps{}; each stage's best: {}",
             times[0],
             times[times.len() / 2],
+            1.0 / times[times.len() / 2],
             if target.is_empty() { String::new() } else { format!(" (target {target})") },
             list.join(", ")
         );

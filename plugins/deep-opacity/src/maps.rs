@@ -57,53 +57,69 @@ enum View {
 const MAX_ZOOM: f32 = 3.0;
 
 impl View {
-    /// The view of `hair` from a light at `light`, for maps of `resolution` texels a
-    /// side looked up with a tent of `filter` texels (kept free at a fitted frustum's
-    /// edges): one frustum around the hair where the light lies outside its bounds and
-    /// the hair fits in less than a cube face's 90°, six faces otherwise.
-    fn fit(hair: &WorldStrands, light: Vec3, resolution: u32, filter: f32, near: f32) -> View {
-        // The hair's bounds, radii included.
-        let (lo, hi) = hair
-            .points
-            .par_iter()
-            .with_min_len(4096)
-            .map(|p| (p.truncate() - Vec3::splat(p.w), p.truncate() + Vec3::splat(p.w)))
-            .reduce(|| (Vec3::INFINITY, Vec3::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-        if !(lo.is_finite() && hi.is_finite()) {
-            return View::Cube;
-        }
+    /// The view of `hair` (whose bounds, radii included, are `bounds`) from a light at
+    /// `light`, for maps of `resolution` texels a side looked up with a tent of `filter`
+    /// texels (kept free at a fitted frustum's edges): one frustum around the hair where
+    /// the light lies outside its bounds and the hair fits in less than a cube face's 90°,
+    /// six faces otherwise. Also the nearest and farthest distance of the hair's points
+    /// from the light, found in the same pass over the points.
+    fn fit(
+        hair: &WorldStrands,
+        (lo, hi): (Vec3, Vec3),
+        light: Vec3,
+        resolution: u32,
+        filter: f32,
+        near: f32,
+    ) -> (View, (f32, f32)) {
         let centre = 0.5 * (lo + hi);
         let axis = (centre - light).normalize_or_zero();
         // A light inside the bounds (or at their centre) looks every way.
-        let inside = light.cmpge(lo).all() && light.cmple(hi).all();
-        if inside || axis == Vec3::ZERO {
-            return View::Cube;
-        }
+        let inside = !(lo.is_finite() && hi.is_finite())
+            || axis == Vec3::ZERO
+            || (light.cmpge(lo).all() && light.cmple(hi).all());
         let helper = if axis.y.abs() < 0.9 { Vec3::Y } else { Vec3::X };
-        let right = axis.cross(helper).normalize();
+        let right = axis.cross(helper).normalize_or_zero();
         let up = right.cross(axis);
-        // The half-angle's tangent that holds every point, sphere around it included.
-        let t = hair
+        // The half-angle's tangent that holds every point, sphere around it included, and
+        // the points' distances from the light.
+        let (t, near_point, far_point) = hair
             .points
             .par_iter()
             .with_min_len(4096)
             .map(|p| {
                 let d = p.truncate() - light;
+                let distance = d.length();
                 let z = axis.dot(d) - p.w;
                 // Behind the light's near plane, or not a number: no frustum holds it.
-                if z.is_nan() || z <= near {
-                    return f32::INFINITY;
-                }
-                (right.dot(d).abs().max(up.dot(d).abs()) + p.w) / z
+                let t = if z.is_nan() || z <= near {
+                    f32::INFINITY
+                } else {
+                    (right.dot(d).abs().max(up.dot(d).abs()) + p.w) / z
+                };
+                (t, distance, distance)
             })
-            .reduce(|| 0.0, f32::max);
+            .reduce(|| (0.0, f32::INFINITY, 0.0), |a, b| (a.0.max(b.0), a.1.min(b.1), a.2.max(b.2)));
+        let extent = (near_point, far_point);
+        if inside {
+            return (View::Cube, extent);
+        }
         // Room at the edges for the lookup filter and the splats, then the zoom's limit.
         let margin = 1.0 + 2.0 * (filter + 2.0) / resolution as f32;
         let t = (t * margin).max(1.0 / MAX_ZOOM);
         if !(t.is_finite() && t < 1.0) {
-            return View::Cube;
+            return (View::Cube, extent);
         }
-        View::Fitted { right: right / t, up: up / t, axis, zoom: 1.0 / t }
+        (View::Fitted { right: right / t, up: up / t, axis, zoom: 1.0 / t }, extent)
+    }
+
+    /// The bounds of `hair`'s points, their radii included (infinite for no points), which
+    /// every light's [`View::fit`] starts from.
+    fn bounds(hair: &WorldStrands) -> (Vec3, Vec3) {
+        hair.points
+            .par_iter()
+            .with_min_len(4096)
+            .map(|p| (p.truncate() - Vec3::splat(p.w), p.truncate() + Vec3::splat(p.w)))
+            .reduce(|| (Vec3::INFINITY, Vec3::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
 
     /// The face `d` (relative to the light) falls in.
@@ -671,7 +687,7 @@ impl Bins {
 }
 
 impl LightMaps {
-    fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands) -> LightMaps {
+    fn render(light: Vec3, options: &DeepOpacityOptions, hair: &WorldStrands, hair_bounds: (Vec3, Vec3)) -> LightMaps {
         let mut passes = [0.0; PASSES];
         let mut clock = Instant::now();
         let mut lap = |pass: usize| {
@@ -681,18 +697,9 @@ impl LightMaps {
         let res = options.resolution as usize;
         let layers = options.layers as usize;
         let near = near_depth(light);
-        let view = View::fit(hair, light, options.resolution, options.filter, near);
+        // The hair's depth extent from this light (`lo` to `hi`) sets the layers' scale.
+        let (view, (lo, hi)) = View::fit(hair, hair_bounds, light, options.resolution, options.filter, near);
         let raster = Raster { res, near, view };
-        // The hair's depth extent from this light sets the layers' scale.
-        let (lo, hi) = hair
-            .points
-            .par_iter()
-            .with_min_len(4096)
-            .map(|p| {
-                let d = (p.truncate() - light).length();
-                (d, d)
-            })
-            .reduce(|| (f32::INFINITY, 0.0), |a, b| (a.0.min(b.0), a.1.max(b.1)));
         let extent = if hi >= lo { hi - lo } else { 0.0 };
         let first = (options.layer_thickness * extent).max(1e-6 * (1.0 + hi));
         let bounds: Vec<f32> = (0..=layers).map(|k| first * ((1u64 << k) - 1) as f32).collect();
@@ -988,7 +995,8 @@ impl DeepOpacityMaps {
         let bins = points as f64 * 3.0 * std::mem::size_of::<Line>() as f64;
         budget::check("deep-opacity maps", per_light * lights.len() as f64 + bins, "lower `resolution` or `layers`")?;
         let hair = WorldStrands::new(occluders, "deep-opacity")?;
-        let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair)).collect();
+        let bounds = View::bounds(&hair);
+        let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair, bounds)).collect();
         Ok(DeepOpacityMaps {
             lights: maps,
             own: self_overlap(options.filter),
@@ -1158,7 +1166,7 @@ mod tests {
         for light in [Vec3::new(0.4, 6.0, 0.8), Vec3::new(0.1, 0.2, -0.3)] {
             let render = |threads: usize| {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-                pool.install(|| LightMaps::render(light, &options, &hair))
+                pool.install(|| LightMaps::render(light, &options, &hair, View::bounds(&hair)))
             };
             let full = render(1);
             let bits = |m: &LightMaps| {
