@@ -40,6 +40,7 @@ pub enum Suite {
     /// that the figures compare with earlier ones, at its window's scene size):
     /// interactive preview frames while the head turns, Hair Lighting, Ray Trace; the
     /// first two also with `strand_lines = "gl"` (the hair's lines as GL_LINES), in turn.
+    /// It names the GL device: Hair Lighting's target is 0.4 s on llvmpipe, 60 fps on a GPU.
     Face,
     /// The physically based path tracer on the Mitsuba 3 reference scenes: time and
     /// error against the references (not part of `all`).
