@@ -193,14 +193,21 @@ const PASSES: usize = 5;
 pub const PASS_NAMES: [&str; PASSES] = ["setup", "binning", "depth", "coverage", "finish"];
 
 /// Which layer a sample `delta` behind the first hair depth adds to: the last one also
-/// takes everything deeper than the bounds.
-/// The bounds increase, so the layer is the number of inner bounds at or before `delta`,
-/// counted without branches: samples' layers follow no pattern a branch predictor could
-/// learn. A NaN `delta` is in layer 0.
+/// takes everything deeper than the bounds. `bounds` are all the layers' bounds, from 0.
 #[inline]
 fn layer_of(bounds: &[f32], delta: f32) -> usize {
     let layers = bounds.len() - 1;
-    bounds[1..layers].iter().map(|&b| usize::from(delta >= b)).sum()
+    inner_bounds_before(&bounds[1..layers], delta)
+}
+
+/// How many of the layers' inner bounds `inner` lie at or before `delta`, which is the
+/// layer `delta` falls in, since the bounds increase: counted without branches, as
+/// samples' layers follow no pattern a branch predictor could learn. A NaN `delta` is in
+/// layer 0, and a NaN bound (the coverage pass pads its fixed-length copy with them) counts
+/// for no `delta`.
+#[inline(always)]
+fn inner_bounds_before(inner: &[f32], delta: f32) -> usize {
+    inner.iter().map(|&b| usize::from(delta >= b)).sum()
 }
 
 /// A point in a face's screen space: texel coordinates, face-axis depth, the strand's
@@ -631,7 +638,7 @@ fn coverage_line<const X: bool, const INNER: usize>(
         let Some((x, y)) = centre::<X>(res, k, minor) else { return };
         let Some(&first) = d0.get((y * res + x) as usize) else { return };
         let delta = w - first;
-        let layer: usize = inner[..INNER].iter().map(|&b| usize::from(delta >= b)).sum();
+        let layer = inner_bounds_before(&inner[..INNER], delta);
         let q = mass * COVERAGE_SCALE;
         let v = minor - 0.5;
         let m0 = floor_sample(v);
