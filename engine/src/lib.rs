@@ -22,6 +22,7 @@ pub mod lighting;
 pub mod obj;
 pub mod occlusion;
 pub mod output;
+pub mod parallel;
 pub mod params;
 pub mod pipeline;
 pub mod plugin;

@@ -11,6 +11,7 @@
 //! the pipeline a shadow lookup and a shadow ray per point.
 
 use glam::Vec3;
+use rayon::prelude::*;
 
 use crate::camera::Camera;
 use crate::image::Image;
@@ -57,17 +58,20 @@ impl DepthBlocks {
         let cols = w.div_ceil(BLOCK);
         let rows = h.div_ceil(BLOCK);
         let mut farthest = vec![f32::NEG_INFINITY; cols * rows];
-        for y in 0..h {
-            let block_row = &mut farthest[(y / BLOCK) * cols..(y / BLOCK + 1) * cols];
-            for x in 0..w {
-                let t = image.depth[y * w + x];
-                let d = rays.direction(x as f32 + 0.5, y as f32 + 0.5).normalize_or_zero();
-                // No surface (or no number) hides nothing: the block keeps nothing.
-                let z = if t.is_finite() { t * d.dot(forward) } else { f32::INFINITY };
-                let b = &mut block_row[x / BLOCK];
-                *b = if z.is_nan() { f32::INFINITY } else { b.max(z) };
+        // A row of blocks per task: the pipeline and the compositor each make these once a
+        // frame, and on one thread they were 3–4 ms of the face demo's frame apiece.
+        farthest.par_chunks_mut(cols.max(1)).enumerate().for_each(|(block_y, block_row)| {
+            for y in block_y * BLOCK..((block_y + 1) * BLOCK).min(h) {
+                for x in 0..w {
+                    let t = image.depth[y * w + x];
+                    let d = rays.direction(x as f32 + 0.5, y as f32 + 0.5).normalize_or_zero();
+                    // No surface (or no number) hides nothing: the block keeps nothing.
+                    let z = if t.is_finite() { t * d.dot(forward) } else { f32::INFINITY };
+                    let b = &mut block_row[x / BLOCK];
+                    *b = if z.is_nan() { f32::INFINITY } else { b.max(z) };
+                }
             }
-        }
+        });
         DepthBlocks {
             cols,
             rows,

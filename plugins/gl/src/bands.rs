@@ -1,51 +1,81 @@
 //! What the CPU's line rasterisers (`strand_raster.rs`, `wide_lines.rs`) share: sorting
 //! items into bands of rows, and floor and ceiling without libm.
 
+use rayon::prelude::*;
+
+/// Items per chunk of [`sort_into_bands`]'s parallel count and scatter: enough that a
+/// chunk's per-band counts (a few dozen bands) cost little beside its items.
+const ITEMS_PER_CHUNK: usize = 16 << 10;
+
 /// Sorts `items` into bands of `band_rows` rows by a counting sort: `rows` gives the
 /// first and last row an item touches (within `0 .. bands · band_rows`), and the item
 /// goes, as `entry(index, item)`, into every band those rows touch (none where `first >
-/// last`). Within a band the
-/// entries keep the items' order (the hair pass blends back to front in it). Returns
-/// each band's start in `out` (`bands + 1` of them); `out` is refilled, `placeholder`
-/// standing in until each slot is written.
-pub(crate) fn sort_into_bands<T, U: Clone>(
+/// last`). Within a band the entries keep the items' order (the hair pass blends back to
+/// front in it). Returns each band's start in `out` (`bands + 1` of them); `out` is
+/// refilled, `placeholder` standing in until each slot is written.
+///
+/// The items are counted and scattered in chunks on all threads: each chunk's entries in
+/// a band go to a slice of that band of their own, after those of the chunks before it,
+/// so the result is the same on any number of threads. On one thread this sort was a
+/// tenth of the face demo's draw (18 ms of CPU a frame), with the other core idle.
+pub(crate) fn sort_into_bands<T: Sync, U: Clone + Send>(
     items: &[T],
     bands: usize,
     band_rows: usize,
-    rows: impl Fn(&T) -> (i32, i32),
-    entry: impl Fn(usize, &T) -> U,
+    rows: impl Fn(&T) -> (i32, i32) + Sync,
+    entry: impl Fn(usize, &T) -> U + Sync,
     placeholder: U,
     out: &mut Vec<U>,
 ) -> Vec<usize> {
-    // An item whose rows are empty (`lo > hi`) goes to no band.
-    let touches = |item: &T| {
-        let (lo, hi) = rows(item);
-        lo <= hi
-    };
+    // The bands an item goes to, as a range (empty where its rows are).
     let span = |item: &T| {
         let (lo, hi) = rows(item);
-        (lo.max(0) as usize / band_rows, (hi.max(0) as usize / band_rows).min(bands - 1))
-    };
-    let mut starts = vec![0usize; bands + 1];
-    for item in items.iter().filter(|i| touches(i)) {
-        let (a, b) = span(item);
-        for count in &mut starts[a + 1..=b + 1] {
-            *count += 1;
+        if lo > hi {
+            return 0..0;
         }
-    }
+        (lo.max(0) as usize / band_rows).min(bands)..(hi.max(0) as usize / band_rows).min(bands - 1) + 1
+    };
+    let chunks: Vec<&[T]> = items.chunks(ITEMS_PER_CHUNK).collect();
+    // Each chunk's count per band.
+    let counts: Vec<Vec<usize>> = chunks
+        .par_iter()
+        .map(|chunk| {
+            let mut count = vec![0usize; bands];
+            for item in chunk.iter() {
+                for c in &mut count[span(item)] {
+                    *c += 1;
+                }
+            }
+            count
+        })
+        .collect();
+    let mut starts = vec![0usize; bands + 1];
     for b in 0..bands {
-        starts[b + 1] += starts[b];
+        starts[b + 1] = starts[b] + counts.iter().map(|c| c[b]).sum::<usize>();
     }
-    let mut next = starts.clone();
     out.clear();
     out.resize(starts[bands], placeholder);
-    for (i, item) in items.iter().enumerate().filter(|(_, i)| touches(i)) {
-        let (a, b) = span(item);
-        for slot in &mut next[a..=b] {
-            out[*slot] = entry(i, item);
-            *slot += 1;
+    // The output cut, band by band and within a band chunk by chunk, into each chunk's
+    // slice of each band; then handed to the chunks.
+    let mut slices: Vec<Vec<&mut [U]>> = (0..chunks.len()).map(|_| Vec::with_capacity(bands)).collect();
+    let mut rest: &mut [U] = out;
+    for b in 0..bands {
+        for (c, count) in counts.iter().enumerate() {
+            let (slice, tail) = std::mem::take(&mut rest).split_at_mut(count[b]);
+            slices[c].push(slice);
+            rest = tail;
         }
     }
+    let offsets: Vec<usize> = chunks.iter().scan(0, |at, c| Some(std::mem::replace(at, *at + c.len()))).collect();
+    chunks.par_iter().zip(slices).zip(offsets).for_each(|((chunk, mut slices), first)| {
+        let mut next = vec![0usize; bands];
+        for (j, item) in chunk.iter().enumerate() {
+            for b in span(item) {
+                slices[b][next[b]] = entry(first + j, item);
+                next[b] += 1;
+            }
+        }
+    });
     starts
 }
 
@@ -83,5 +113,37 @@ mod tests {
         let starts = sort_into_bands(&items, 4, 4, |&r| r, |i, _| i, usize::MAX, &mut out);
         assert_eq!(starts, [0, 2, 4, 6, 7]);
         assert_eq!(out, [0, 3, 1, 3, 1, 2, 1]);
+    }
+
+    #[test]
+    fn many_chunks_give_what_one_pass_over_the_items_gives() {
+        // Items across several chunks, some touching no band, some past the last band's
+        // rows, compared with the plain serial counting sort.
+        let n = 3 * ITEMS_PER_CHUNK + 123;
+        let items: Vec<(i32, i32)> = (0..n as i32)
+            .map(|i| {
+                let lo = (i * 7919) % 130 - 5;
+                (lo, lo + (i % 4) - 1)
+            })
+            .collect();
+        let (bands, band_rows) = (8, 16);
+        let mut out = Vec::new();
+        let starts = sort_into_bands(&items, bands, band_rows, |&r| r, |i, _| i, usize::MAX, &mut out);
+        let mut expected = vec![Vec::new(); bands];
+        for (i, &(lo, hi)) in items.iter().enumerate() {
+            if lo <= hi {
+                let (a, b) = (lo.max(0) as usize / band_rows, (hi.max(0) as usize / band_rows).min(bands - 1));
+                for band in expected.iter_mut().take(b + 1).skip(a.min(bands)) {
+                    band.push(i);
+                }
+            }
+        }
+        let mut at = 0;
+        for (b, e) in expected.iter().enumerate() {
+            assert_eq!(starts[b], at);
+            assert_eq!(&out[starts[b]..starts[b + 1]], e.as_slice(), "band {b}");
+            at += e.len();
+        }
+        assert_eq!(starts[bands], at);
     }
 }

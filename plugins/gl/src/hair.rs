@@ -1142,38 +1142,78 @@ fn ordered_bits(v: f32) -> u32 {
     }
 }
 
+/// Items per chunk of [`radix_sort_by_key`]'s parallel passes.
+const RADIX_CHUNK: usize = 32 << 10;
+
 /// Stable LSD radix sort of `items` by `key`, 8 bits at a time; `scratch` is reused.
+///
+/// Each pass counts and scatters in chunks on all threads: a chunk's items with a digit go
+/// to a slice of that digit's run of their own, after the chunks before it, so the order is
+/// the one a pass on one thread gives. On one thread the sort was most of the face demo's
+/// 19 ms sort stage, with the other core idle.
 fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Vec<T>, key: impl Fn(&T) -> u32 + Sync) {
     let n = items.len();
     if n < 2 {
         return;
     }
-    // All four histograms in one pass.
-    let mut hist = [[0usize; 256]; 4];
-    for it in items.iter() {
-        let k = key(it);
-        for (b, h) in hist.iter_mut().enumerate() {
-            h[((k >> (8 * b)) & 0xff) as usize] += 1;
-        }
-    }
+    // All four digits' histograms of every chunk in one pass: their sums say which digits
+    // vary, and the first digit's are that pass's chunks' own.
+    let chunk_hists: Vec<[[u32; 256]; 4]> = items
+        .par_chunks(RADIX_CHUNK)
+        .map(|chunk| {
+            let mut hist = [[0u32; 256]; 4];
+            for it in chunk {
+                let k = key(it);
+                for (b, h) in hist.iter_mut().enumerate() {
+                    h[((k >> (8 * b)) & 0xff) as usize] += 1;
+                }
+            }
+            hist
+        })
+        .collect();
     scratch.clear();
     scratch.resize(n, items[0]);
-    for (b, h) in hist.iter().enumerate() {
+    for b in 0..4 {
+        let count = |d: usize| chunk_hists.iter().map(|h| h[b][d] as usize).sum::<usize>();
         // A digit that is the same for every item moves nothing.
-        if h.contains(&n) {
+        if (0..256).any(|d| count(d) == n) {
             continue;
         }
-        let mut offsets = [0usize; 256];
-        let mut sum = 0;
-        for (o, &c) in offsets.iter_mut().zip(h.iter()) {
-            *o = sum;
-            sum += c;
+        // Each chunk's count of this digit: a later pass's chunks hold other items than
+        // the first's, so they are counted afresh.
+        let hists: Vec<[u32; 256]> = if b == 0 {
+            chunk_hists.iter().map(|h| h[0]).collect()
+        } else {
+            items
+                .par_chunks(RADIX_CHUNK)
+                .map(|chunk| {
+                    let mut h = [0u32; 256];
+                    for it in chunk {
+                        h[((key(it) >> (8 * b)) & 0xff) as usize] += 1;
+                    }
+                    h
+                })
+                .collect()
+        };
+        // The scratch cut digit by digit and, within a digit, chunk by chunk, then handed
+        // to the chunks.
+        let mut slices: Vec<Vec<&mut [T]>> = (0..hists.len()).map(|_| Vec::with_capacity(256)).collect();
+        let mut rest: &mut [T] = scratch;
+        for d in 0..256 {
+            for (c, h) in hists.iter().enumerate() {
+                let (slice, tail) = std::mem::take(&mut rest).split_at_mut(h[d] as usize);
+                slices[c].push(slice);
+                rest = tail;
+            }
         }
-        for it in items.iter() {
-            let d = ((key(it) >> (8 * b)) & 0xff) as usize;
-            scratch[offsets[d]] = *it;
-            offsets[d] += 1;
-        }
+        items.par_chunks(RADIX_CHUNK).zip(slices).for_each(|(chunk, mut slices)| {
+            let mut next = [0usize; 256];
+            for it in chunk {
+                let d = ((key(it) >> (8 * b)) & 0xff) as usize;
+                slices[d][next[d]] = *it;
+                next[d] += 1;
+            }
+        });
         std::mem::swap(items, scratch);
     }
 }
@@ -1183,9 +1223,10 @@ fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Ve
 /// only on the input, never on thread timing.
 ///
 /// Keys are computed in parallel; the sort itself is a stable radix sort on the 32-bit
-/// depth key (one pass per byte that varies): on 800k segments 20–40 ms on one thread,
-/// level with or faster than rayon's `par_sort_unstable` on both cores (the benchmark
-/// example compares them), and stable, so ties keep point order with no index in the key.
+/// depth key (one pass per byte that varies, each on all threads): on one thread it took
+/// 20–40 ms on 800k segments, level with or faster than rayon's `par_sort_unstable` on
+/// both cores (the benchmark example compares them), and it is stable, so ties keep point
+/// order with no index in the key.
 pub fn sort_segments_back_to_front(strands: &HairStrands, camera: &Camera) -> Vec<u32> {
     sort_filtered(strands, camera, |_| true)
 }
@@ -1512,5 +1553,24 @@ impl<'c> HairPass<'c> {
         let image = if k > 1 { downsample(&image, k)? } else { image };
         timings.readback_seconds = t.elapsed().as_secs_f64();
         Ok(HairOutput { image, timings })
+    }
+}
+
+#[cfg(test)]
+mod radix_tests {
+    use super::*;
+
+    #[test]
+    fn the_radix_sort_is_a_stable_sort_across_chunks() {
+        // Several chunks, keys with ties and with bytes that vary and bytes that do not.
+        let n = 3 * RADIX_CHUNK + 77;
+        let items: Vec<(u32, u32)> =
+            (0..n as u32).map(|i| ((i.wrapping_mul(2_654_435_761) >> 13) % 5000 | 0x7f00_0000, i)).collect();
+        let mut sorted = items.clone();
+        let mut scratch = Vec::new();
+        radix_sort_by_key(&mut sorted, &mut scratch, |k| k.0);
+        let mut expected = items;
+        expected.sort_by_key(|k| k.0);
+        assert_eq!(sorted, expected);
     }
 }

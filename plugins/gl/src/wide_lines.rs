@@ -31,6 +31,7 @@ use rayon::prelude::*;
 
 use crate::bands;
 use crate::projection::Projection;
+use grsh_engine::parallel::heaviest_first;
 
 /// Rows per band: one task blends a band's segments into its rows, whose colour and depth
 /// (32 rows of 760 pixels: 380 KiB) stay in the core's cache meanwhile.
@@ -479,36 +480,44 @@ impl WideLines<'_> {
         let opaque = self.opaque;
         let four_wide = self.four_wide;
         let skip_hidden = self.skip_hidden && !opaque;
-        pixels.par_chunks_mut(BAND_ROWS * w).enumerate().for_each(|(band, rows)| {
-            let row0 = (band * BAND_ROWS) as i32;
-            let row1 = row0 + (rows.len() / w) as i32;
-            let list = &binned[starts[band]..starts[band + 1]];
-            let n = list.len();
-            let mut tiles = Tiles::new(w, rows.len() / w);
-            let mut skipped = 0;
-            for j in 0..n {
-                // Blended strands front to back: the list backwards.
-                let at = |j: usize| if opaque { list.get(j) } else { n.checked_sub(j + 1).map(|j| &list[j]) };
-                // A band's segments lie all over the list (it is in depth order): ask for
-                // one a few ahead now, or each costs a wait on memory (a seventh of the
-                // face demo's blending time).
-                if let Some(&ahead) = at(j + PREFETCH_AHEAD) {
-                    prefetch(&segments[ahead as usize]);
-                }
-                if let Some(Some(s)) = at(j).map(|&i| &segments[i as usize]) {
-                    // Blended strands behind strands that have made every tile they reach
-                    // opaque enough: none of their fragments would be blended.
-                    let (y0, y1) = (s.row_min.max(row0) - row0, s.row_max.min(row1 - 1) - row0);
-                    let columns = (s.col_min.max(0) as usize, s.col_max.max(0) as usize);
-                    if skip_hidden && y0 <= y1 && tiles.all_full(columns, (y0.max(0) as usize, y1.max(0) as usize)) {
-                        skipped += 1;
-                        continue;
+        // The bands with the most segments first: the hair crowds a few of them, and in
+        // rayon's halving of the bands one core waited while the other drew the last.
+        let tasks: Vec<(usize, &mut [Pixel])> = pixels.chunks_mut(BAND_ROWS * w).enumerate().collect();
+        heaviest_first(
+            tasks,
+            |&(band, _)| starts[band + 1] - starts[band],
+            |(band, rows)| {
+                let row0 = (band * BAND_ROWS) as i32;
+                let row1 = row0 + (rows.len() / w) as i32;
+                let list = &binned[starts[band]..starts[band + 1]];
+                let n = list.len();
+                let mut tiles = Tiles::new(w, rows.len() / w);
+                let mut skipped = 0;
+                for j in 0..n {
+                    // Blended strands front to back: the list backwards.
+                    let at = |j: usize| if opaque { list.get(j) } else { n.checked_sub(j + 1).map(|j| &list[j]) };
+                    // A band's segments lie all over the list (it is in depth order): ask for
+                    // one a few ahead now, or each costs a wait on memory (a seventh of the
+                    // face demo's blending time).
+                    if let Some(&ahead) = at(j + PREFETCH_AHEAD) {
+                        prefetch(&segments[ahead as usize]);
                     }
-                    draw_segment(s, rows, &mut tiles, w, row0, row1, line_width, shaded, opaque, four_wide);
+                    if let Some(Some(s)) = at(j).map(|&i| &segments[i as usize]) {
+                        // Blended strands behind strands that have made every tile they reach
+                        // opaque enough: none of their fragments would be blended.
+                        let (y0, y1) = (s.row_min.max(row0) - row0, s.row_max.min(row1 - 1) - row0);
+                        let columns = (s.col_min.max(0) as usize, s.col_max.max(0) as usize);
+                        if skip_hidden && y0 <= y1 && tiles.all_full(columns, (y0.max(0) as usize, y1.max(0) as usize))
+                        {
+                            skipped += 1;
+                            continue;
+                        }
+                        draw_segment(s, rows, &mut tiles, w, row0, row1, line_width, shaded, opaque, four_wide);
+                    }
                 }
-            }
-            passed_over.fetch_add(skipped, Ordering::Relaxed);
-        });
+                passed_over.fetch_add(skipped, Ordering::Relaxed);
+            },
+        );
         *hidden = passed_over.into_inner();
 
         let mut image = Image::try_new(p.width, p.height)?;
