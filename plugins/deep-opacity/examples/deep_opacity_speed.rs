@@ -15,6 +15,17 @@ use grsh_engine::glam::{Mat4, Vec3};
 use grsh_engine::{CurveSet, PointLight, ShadowProvider};
 use rayon::prelude::*;
 
+/// `println!`, but a closed output (the figures piped into `head`, say) ends the run
+/// quietly where `println!` would panic.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write;
+        if writeln!(std::io::stdout().lock(), $($arg)*).is_err() {
+            std::process::exit(0);
+        }
+    }};
+}
+
 const RADII: Vec3 = Vec3::new(0.9, 1.1, 1.0);
 const STRANDS: usize = 50_000;
 const SEGMENTS: usize = 16;
@@ -59,7 +70,7 @@ fn main() {
     let light_at = Vec3::new(3.0, 3.5, 2.0);
     let lights = [PointLight { position: light_at.as_dvec3(), colour: Vec3::ONE, falloff: [1.0, 0.0, 0.0] }];
     let occluders = [(curves.clone(), Mat4::IDENTITY)];
-    println!(
+    say!(
         "standard groom: {} strands, {} segments; light at {light_at} (distance {:.2}); {resolution}² texels per face, \
          {} layers; {} threads",
         curves.strand_count(),
@@ -80,7 +91,7 @@ fn main() {
     }
     let maps = maps.unwrap();
     times.sort_by(f64::total_cmp);
-    println!(
+    say!(
         "build: best {:.1} ms, median {:.1} ms over {} runs ({:.1} M segments/s at best)",
         times[0] * 1e3,
         times[times.len() / 2] * 1e3,
@@ -88,8 +99,8 @@ fn main() {
         maps.segment_count() as f64 / times[0] / 1e6
     );
     let passes: Vec<String> = PASS_NAMES.iter().zip(pass_best).map(|(n, t)| format!("{n} {:.1} ms", t * 1e3)).collect();
-    println!("each part's best: {}", passes.join(", "));
-    println!("layer bounds behind the first hair: {:?}", maps.layer_bounds(0).unwrap());
+    say!("each part's best: {}", passes.join(", "));
+    say!("layer bounds behind the first hair: {:?}", maps.layer_bounds(0).unwrap());
     // A hash of every face's maps, bit for bit: a change to how the maps are built that
     // should not change them can be checked against the figure printed before it.
     let mut hash = 0xcbf2_9ce4_8422_2325u64;
@@ -106,7 +117,7 @@ fn main() {
         mix(f.depth.len() as u32);
         f.depth.iter().chain(&f.opacity).for_each(|v| mix(v.to_bits()));
     }
-    println!("maps of faces {reached:?}: hash {hash:016x}");
+    say!("maps of faces {reached:?}: hash {hash:016x}");
 
     // A third argument sets the number of queries (0: time the build alone).
     let n: usize = std::env::args().nth(3).and_then(|a| a.parse().ok()).unwrap_or(2_000_000);
@@ -132,7 +143,7 @@ fn main() {
     let start = Instant::now();
     let dark_par: f32 = points.par_iter().map(|&p| 1.0 - provider.visibility(0, p)).sum();
     let all = start.elapsed().as_secs_f64();
-    println!(
+    say!(
         "visibility: {:.1} M queries/s on one thread, {:.1} M queries/s on {} ({:.1} % of the box's light blocked)",
         n as f64 / one / 1e6,
         n as f64 / all / 1e6,
