@@ -1565,7 +1565,7 @@ mod radix_tests {
         // Several chunks, keys with ties and with bytes that vary and bytes that do not.
         let n = 3 * RADIX_CHUNK + 77;
         let items: Vec<(u32, u32)> =
-            (0..n as u32).map(|i| ((i.wrapping_mul(2_654_435_761) >> 13) % 5000 | 0x7f00_0000, i)).collect();
+            (0..n as u32).map(|i| (((i.wrapping_mul(2_654_435_761) >> 13) % 5000) | 0x7f00_0000, i)).collect();
         let mut sorted = items.clone();
         let mut scratch = Vec::new();
         radix_sort_by_key(&mut sorted, &mut scratch, |k| k.0);
