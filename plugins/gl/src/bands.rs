@@ -55,28 +55,47 @@ pub(crate) fn sort_into_bands<T: Sync, U: Clone + Send>(
     }
     out.clear();
     out.resize(starts[bands], placeholder);
-    // The output cut, band by band and within a band chunk by chunk, into each chunk's
-    // slice of each band; then handed to the chunks.
-    let mut slices: Vec<Vec<&mut [U]>> = (0..chunks.len()).map(|_| Vec::with_capacity(bands)).collect();
-    let mut rest: &mut [U] = out;
-    for b in 0..bands {
-        for (c, count) in counts.iter().enumerate() {
-            let (slice, tail) = std::mem::take(&mut rest).split_at_mut(count[b]);
-            slices[c].push(slice);
+    scatter_by_chunk(
+        out,
+        chunks.len(),
+        bands,
+        |c, b| counts[c][b],
+        |c, slices| {
+            let first = c * ITEMS_PER_CHUNK;
+            let mut next = vec![0usize; bands];
+            for (j, item) in chunks[c].iter().enumerate() {
+                for b in span(item) {
+                    slices[b][next[b]] = entry(first + j, item);
+                    next[b] += 1;
+                }
+            }
+        },
+    );
+    starts
+}
+
+/// The stable parallel scatter of [`sort_into_bands`] and of the hair pass's radix sort:
+/// `out` is cut bucket by bucket and, within a bucket, chunk by chunk (`count(chunk,
+/// bucket)` entries each), and chunk `c`'s slices, one a bucket, go to `fill(c, slices)`
+/// on all threads. Each chunk writes only its own slices, after those of the chunks before
+/// it in every bucket, so the result is the one a single pass in chunk order gives.
+pub(crate) fn scatter_by_chunk<U: Send>(
+    out: &mut [U],
+    chunks: usize,
+    buckets: usize,
+    count: impl Fn(usize, usize) -> usize,
+    fill: impl Fn(usize, &mut [&mut [U]]) + Sync,
+) {
+    let mut slices: Vec<Vec<&mut [U]>> = (0..chunks).map(|_| Vec::with_capacity(buckets)).collect();
+    let mut rest = out;
+    for b in 0..buckets {
+        for (c, chunk_slices) in slices.iter_mut().enumerate() {
+            let (slice, tail) = std::mem::take(&mut rest).split_at_mut(count(c, b));
+            chunk_slices.push(slice);
             rest = tail;
         }
     }
-    let offsets: Vec<usize> = chunks.iter().scan(0, |at, c| Some(std::mem::replace(at, *at + c.len()))).collect();
-    chunks.par_iter().zip(slices).zip(offsets).for_each(|((chunk, mut slices), first)| {
-        let mut next = vec![0usize; bands];
-        for (j, item) in chunk.iter().enumerate() {
-            for b in span(item) {
-                slices[b][next[b]] = entry(first + j, item);
-                next[b] += 1;
-            }
-        }
-    });
-    starts
+    slices.into_par_iter().enumerate().for_each(|(c, mut s)| fill(c, &mut s));
 }
 
 /// `x.floor()` as an integer without the call to libm's `floorf` that the baseline

@@ -1149,15 +1149,15 @@ const RADIX_CHUNK: usize = 32 << 10;
 ///
 /// Each pass counts and scatters in chunks on all threads: a chunk's items with a digit go
 /// to a slice of that digit's run of their own, after the chunks before it, so the order is
-/// the one a pass on one thread gives. On one thread the sort was most of the face demo's
-/// 19 ms sort stage, with the other core idle.
+/// the one a pass on one thread gives. `hair_pass_speed`'s sort of 800k segments (keys,
+/// sort and order together) went from 15.2–16.4 ms to 13.6–13.9 ms on two cores with it.
 fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Vec<T>, key: impl Fn(&T) -> u32 + Sync) {
     let n = items.len();
     if n < 2 {
         return;
     }
     // All four digits' histograms of every chunk in one pass: their sums say which digits
-    // vary, and the first digit's are that pass's chunks' own.
+    // vary, and until a pass moves the items they are its chunks' own.
     let chunk_hists: Vec<[[u32; 256]; 4]> = items
         .par_chunks(RADIX_CHUNK)
         .map(|chunk| {
@@ -1173,16 +1173,18 @@ fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Ve
         .collect();
     scratch.clear();
     scratch.resize(n, items[0]);
+    // Whether a pass has moved the items, after which the chunks hold other items than
+    // those the histograms were counted over.
+    let mut moved = false;
     for b in 0..4 {
         let count = |d: usize| chunk_hists.iter().map(|h| h[b][d] as usize).sum::<usize>();
         // A digit that is the same for every item moves nothing.
         if (0..256).any(|d| count(d) == n) {
             continue;
         }
-        // Each chunk's count of this digit: a later pass's chunks hold other items than
-        // the first's, so they are counted afresh.
-        let hists: Vec<[u32; 256]> = if b == 0 {
-            chunk_hists.iter().map(|h| h[0]).collect()
+        // Each chunk's count of this digit, counted afresh once the items have moved.
+        let hists: Vec<[u32; 256]> = if !moved {
+            chunk_hists.iter().map(|h| h[b]).collect()
         } else {
             items
                 .par_chunks(RADIX_CHUNK)
@@ -1195,26 +1197,23 @@ fn radix_sort_by_key<T: Copy + Send + Sync>(items: &mut Vec<T>, scratch: &mut Ve
                 })
                 .collect()
         };
-        // The scratch cut digit by digit and, within a digit, chunk by chunk, then handed
-        // to the chunks.
-        let mut slices: Vec<Vec<&mut [T]>> = (0..hists.len()).map(|_| Vec::with_capacity(256)).collect();
-        let mut rest: &mut [T] = scratch;
-        for d in 0..256 {
-            for (c, h) in hists.iter().enumerate() {
-                let (slice, tail) = std::mem::take(&mut rest).split_at_mut(h[d] as usize);
-                slices[c].push(slice);
-                rest = tail;
-            }
-        }
-        items.par_chunks(RADIX_CHUNK).zip(slices).for_each(|(chunk, mut slices)| {
-            let mut next = [0usize; 256];
-            for it in chunk {
-                let d = ((key(it) >> (8 * b)) & 0xff) as usize;
-                slices[d][next[d]] = *it;
-                next[d] += 1;
-            }
-        });
+        let chunks: Vec<&[T]> = items.chunks(RADIX_CHUNK).collect();
+        crate::bands::scatter_by_chunk(
+            scratch,
+            chunks.len(),
+            256,
+            |c, d| hists[c][d] as usize,
+            |c, slices| {
+                let mut next = [0usize; 256];
+                for it in chunks[c] {
+                    let d = ((key(it) >> (8 * b)) & 0xff) as usize;
+                    slices[d][next[d]] = *it;
+                    next[d] += 1;
+                }
+            },
+        );
         std::mem::swap(items, scratch);
+        moved = true;
     }
 }
 
@@ -1566,11 +1565,15 @@ mod radix_tests {
         let n = 3 * RADIX_CHUNK + 77;
         let items: Vec<(u32, u32)> =
             (0..n as u32).map(|i| (((i.wrapping_mul(2_654_435_761) >> 13) % 5000) | 0x7f00_0000, i)).collect();
-        let mut sorted = items.clone();
         let mut scratch = Vec::new();
-        radix_sort_by_key(&mut sorted, &mut scratch, |k| k.0);
-        let mut expected = items;
-        expected.sort_by_key(|k| k.0);
-        assert_eq!(sorted, expected);
+        // And the same keys with a lowest byte that does not vary, so the first pass that
+        // moves anything is the second digit's.
+        for shifted in [items.clone(), items.iter().map(|&(k, i)| ((k & 0xffff) << 8, i)).collect()] {
+            let mut sorted = shifted.clone();
+            radix_sort_by_key(&mut sorted, &mut scratch, |k| k.0);
+            let mut expected = shifted;
+            expected.sort_by_key(|k| k.0);
+            assert_eq!(sorted, expected);
+        }
     }
 }
