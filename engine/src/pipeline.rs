@@ -440,6 +440,18 @@ impl StrandLighting<'_> {
         hair: f32,
         shadow_rays: &mut u64,
     ) -> Option<LightSample> {
+        let (sample, ray) = self.unshadowed(li, p, radius, hair)?;
+        match ray {
+            Some((ray, length)) if self.surface_blocks(&ray, length, shadow_rays) => None,
+            _ => Some(sample),
+        }
+    }
+
+    /// What [`StrandLighting::light_through`] decides before the surfaces' shadow ray:
+    /// `None` where no light arrives whatever the ray finds; otherwise the light that
+    /// arrives where no surface is in the way, and the shadow ray (and its length) that
+    /// says whether one is, when there is one to trace.
+    pub fn unshadowed(&self, li: usize, p: Vec3, radius: f32, hair: f32) -> Option<(LightSample, Option<(Ray, f32)>)> {
         let offset = strand_ray_offset(p, radius);
         let light = &self.lights[li];
         let to_light = light.position.as_vec3() - p;
@@ -450,7 +462,7 @@ impl StrandLighting<'_> {
         let l = to_light / d;
         let colour = light.colour * light.attenuation(d);
         if !self.shadows_on {
-            return Some(LightSample { direction: l, colour, transmittance: 1.0 });
+            return Some((LightSample { direction: l, colour, transmittance: 1.0 }, None));
         }
         // Where the hair in front lets nothing through at all (the maps' transmittance
         // underflows behind a thick lock or the head) no light arrives, as for the seed:
@@ -461,13 +473,16 @@ impl StrandLighting<'_> {
             return None;
         }
         let v = hair.max(self.min_transmittance);
-        if let Some(scene) = self.occluders {
-            *shadow_rays += 1;
-            if scene.occluded(&Ray { origin: p + l * offset, direction: l }, 0.0, d - 2.0 * offset) {
-                return None;
-            }
-        }
-        Some(LightSample { direction: l, colour: colour * v, transmittance: v })
+        let ray = self.occluders.map(|_| (Ray { origin: p + l * offset, direction: l }, d - 2.0 * offset));
+        Some((LightSample { direction: l, colour: colour * v, transmittance: v }, ray))
+    }
+
+    /// Whether a surface lies on `ray` within `length` (a shadow ray from
+    /// [`StrandLighting::unshadowed`]); adds one to `shadow_rays`.
+    pub fn surface_blocks(&self, ray: &Ray, length: f32, shadow_rays: &mut u64) -> bool {
+        let Some(scene) = self.occluders else { return false };
+        *shadow_rays += 1;
+        scene.occluded(ray, 0.0, length)
     }
 }
 
@@ -887,6 +902,7 @@ fn joint_visibility(
                 let mut rays = 0;
                 let mut seen = Vec::new();
                 let mut hair_vis: Vec<f32> = Vec::new();
+                let mut open: Vec<Option<bool>> = Vec::new();
                 for &s in strands {
                     let strand = curves.strand(s);
                     let n = strand.len();
@@ -920,7 +936,7 @@ fn joint_visibility(
                         // texels wide, and consecutive points lie about a texel apart in
                         // them, so where the neighbours agree the lookup between is close
                         // to that, and the lookups are most of this stage. The shadow rays
-                        // (the head's sharp shadow) are traced at every point.
+                        // (the head's sharp shadow) follow the same pattern below.
                         hair_vis.clear();
                         hair_vis.extend((0..n).map(|j| {
                             let looked_up = j % 2 == 0 || j + 1 == n;
@@ -943,11 +959,35 @@ fn joint_visibility(
                                 };
                             }
                         }
-                        for (j, t) in vis[range.clone()].iter_mut().enumerate() {
-                            if lit(j) {
-                                t[li] = lighting
-                                    .light_through(li, pts[j], rs[j], hair_vis[j], &mut rays)
-                                    .map_or(0, |l| transmittance_byte(l.transmittance));
+                        // The surfaces' shadow rays are traced at every other point and
+                        // the ends, as the lookups are; a point between two whose rays
+                        // agree (both blocked, or both clear) takes theirs, and the others
+                        // trace their own. A surface's shadow edge crosses a strand once
+                        // where its neighbours disagree, and the points are about a
+                        // centimetre apart on a head.
+                        open.clear();
+                        open.resize(n, None);
+                        let t = &mut vis[range.clone()];
+                        for pass in 0..2 {
+                            for j in 0..n {
+                                let first = j % 2 == 0 || j + 1 == n;
+                                if first != (pass == 0) || !lit(j) {
+                                    continue;
+                                }
+                                let Some((sample, ray)) = lighting.unshadowed(li, pts[j], rs[j], hair_vis[j]) else {
+                                    continue;
+                                };
+                                let clear = match (
+                                    pass,
+                                    j.checked_sub(1).and_then(|k| open[k]),
+                                    open.get(j + 1).copied().flatten(),
+                                ) {
+                                    (1, Some(a), Some(b)) if a == b => a,
+                                    _ => ray
+                                        .is_none_or(|(ray, length)| !lighting.surface_blocks(&ray, length, &mut rays)),
+                                };
+                                open[j] = Some(clear);
+                                t[j][li] = if clear { transmittance_byte(sample.transmittance) } else { 0 };
                             }
                         }
                     }

@@ -155,9 +155,10 @@ pub trait ShadowProvider: Send + Sync {
         let _ = radius;
         self.visibility(light, point)
     }
-    /// The parts of the provider's build and the wall seconds each took, all lights
-    /// together, for benchmarks that say where the shadows' time goes (`grsh bench face`
-    /// prints them beside the `shadows` stage); none by default.
+    /// The parts of the provider's build and the wall seconds each took, summed over the
+    /// lights (a provider that builds lights side by side gives parts that add up to more
+    /// than the stage), for benchmarks that say where the shadows' time goes (`grsh bench
+    /// face` prints them beside the `shadows` stage); none by default.
     fn build_parts(&self) -> Vec<(&'static str, f64)> {
         Vec::new()
     }

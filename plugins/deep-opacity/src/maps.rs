@@ -999,11 +999,17 @@ impl DeepOpacityMaps {
         let res = f64::from(options.resolution);
         let per_light = 6.0 * res * res * 4.0 * (1.0 + f64::from(options.layers));
         let points: usize = occluders.iter().map(|(c, _)| c.points.len()).sum();
-        let bins = points as f64 * 3.0 * std::mem::size_of::<Line>() as f64;
+        // Every light's bins at once: the lights are drawn side by side.
+        let bins = lights.len() as f64 * points as f64 * 3.0 * std::mem::size_of::<Line>() as f64;
         budget::check("deep-opacity maps", per_light * lights.len() as f64 + bins, "lower `resolution` or `layers`")?;
         let hair = WorldStrands::new(occluders, "deep-opacity")?;
         let bounds = View::bounds(&hair);
-        let maps = lights.iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair, bounds)).collect();
+        // The lights side by side, each drawn in parallel itself: a light's passes end
+        // with a band or two on one core (the bands' lines differ in number), which the
+        // other light's work fills. On the face demo's two lights the shadows went from
+        // 154–157 to 146–148 ms. Each light's maps are the same as drawn alone.
+        let maps =
+            lights.par_iter().map(|l| LightMaps::render(l.position.as_vec3(), &options, &hair, bounds)).collect();
         Ok(DeepOpacityMaps {
             lights: maps,
             own: self_overlap(options.filter),
@@ -1032,8 +1038,9 @@ impl DeepOpacityMaps {
         self.build_seconds
     }
 
-    /// Wall seconds of each part of the build (named by [`PASS_NAMES`]), all lights
-    /// together, for benchmarks that say where the build's time goes.
+    /// Wall seconds of each part of the build (named by [`PASS_NAMES`]), summed over the
+    /// lights, for benchmarks that say where the build's time goes. The lights are drawn
+    /// side by side, so with more than one the parts add up to more than the build.
     pub fn pass_seconds(&self) -> [f64; PASSES] {
         let mut sum = [0.0; PASSES];
         for l in &self.lights {

@@ -8,6 +8,7 @@
 //! (colour and depth, e.g. the ray-traced head) so that hair behind opaque geometry is
 //! hidden and hair in front of it is blended.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use grsh_engine::budget;
@@ -836,12 +837,21 @@ impl<'c> RibbonDrawer<'c> {
                  strand shading; use fewer strands or a lower hair density"
             )));
         }
-        let mut used = vec![false; n];
-        for &i in order {
-            used[i as usize] = true;
-            used[i as usize + 1] = true;
-        }
-        let list: Vec<u32> = (0..n as u32).filter(|&i| used[i as usize]).collect();
+        // On all threads: marking a point used is the same whichever segment does it first,
+        // and rayon's filter keeps the points in order, so the list is the one a single
+        // pass makes. (These were two passes on one core over every segment and point, a
+        // serial part of every GPU frame.)
+        let used: Vec<AtomicBool> =
+            (0..n).into_par_iter().with_min_len(1 << 14).map(|_| AtomicBool::new(false)).collect();
+        order.par_iter().with_min_len(1 << 14).for_each(|&i| {
+            used[i as usize].store(true, Ordering::Relaxed);
+            used[i as usize + 1].store(true, Ordering::Relaxed);
+        });
+        let list: Vec<u32> = (0..n as u32)
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .filter(|&i| used[i as usize].load(Ordering::Relaxed))
+            .collect();
         self.upload(SHADE_LIST, &list);
         let p = &self.fibre;
         let mut pos = [[0.0f32; 3]; MAX_GPU_LIGHTS];
