@@ -195,3 +195,78 @@ fn without_the_gpu_model_every_joint_is_shaded_on_the_cpu() {
     assert_eq!(calls, 6);
     assert!(strands.gpu.is_none());
 }
+
+/// Surfaces that shadow every point above `y = 7` (world), counting the shadow rays.
+struct HalfShadow(Arc<AtomicUsize>);
+struct Above(Arc<AtomicUsize>);
+impl grsh_engine::TraceableScene for Above {
+    fn intersect(&self, _: &grsh_engine::Ray, _: f32, _: f32) -> Option<grsh_engine::Hit> {
+        None
+    }
+    fn occluded(&self, ray: &grsh_engine::Ray, _: f32, _: f32) -> bool {
+        self.0.fetch_add(1, Ordering::Relaxed);
+        ray.origin.y > 7.0
+    }
+    fn bounds(&self) -> grsh_engine::Aabb {
+        grsh_engine::Aabb::EMPTY
+    }
+}
+impl grsh_engine::Accelerator for HalfShadow {
+    fn name(&self) -> &str {
+        "half-shadow"
+    }
+    fn build(&self, _: &grsh_engine::SceneGeometry) -> Result<Box<dyn grsh_engine::TraceableScene>> {
+        Ok(Box::new(Above(self.0.clone())))
+    }
+}
+
+/// The surfaces' shadow rays are traced at every other point and the ends; a point between
+/// two that agree takes theirs, the one where they disagree traces its own, so a strand
+/// crossing a shadow's edge gets the same bytes as tracing every point, with fewer rays.
+#[test]
+fn points_between_agreeing_shadow_rays_take_theirs() {
+    let rays = Arc::new(AtomicUsize::new(0));
+    let seen = Arc::new(Mutex::new(None));
+    let mut r = Registry::new();
+    r.register_accelerator(HalfShadow(rays.clone())).unwrap();
+    r.register_renderer(Blank).unwrap();
+    r.register_strand_shader(Counting { calls: Arc::new(AtomicUsize::new(0)) }).unwrap();
+    r.register_strand_compositor(Keeping { gpu: true, seen: seen.clone() }).unwrap();
+    let settings = FrameSettings::new()
+        .with("accelerator", ParamValue::Text("half-shadow".into()))
+        .with("renderer", ParamValue::Text("blank".into()))
+        .with("strand_shader", ParamValue::Text("counting".into()))
+        .with("compositor", ParamValue::Text("keeping-gpu".into()));
+    let plan = FramePlan::resolve(&r, &settings).unwrap();
+    // One strand of 13 points up the y axis, world y = 0, 1, ..., 12.
+    let mut c = CurveSet::default();
+    c.strand_starts.push(0);
+    c.points.extend((0..13).map(|k| (Vec3::new(0.0, k as f32, 0.0), 0.01)));
+    c.strand_colours.push([0.5, 0.3, 0.2, 1.0]);
+    let flat = FlatScene {
+        prototypes: vec![Arc::new(Strands(Arc::new(c)))],
+        instances: vec![FlatInstance {
+            prototype: 0,
+            world_from_object: DMat4::IDENTITY,
+            material: None,
+            node: NodeId(0),
+        }],
+    };
+    let lights = [PointLight { position: DVec3::new(0.0, 6.0, 20.0), colour: Vec3::ONE, falloff: [1.0, 0.0, 0.0] }];
+    let req = FrameRequest {
+        scene: &flat,
+        camera: Camera { eye: DVec3::new(0.0, 6.0, 30.0), view: DVec3::NEG_Z, up: DVec3::Y, fov_y_degrees: 40.0 },
+        width: 16,
+        height: 16,
+        ambient: Vec3::ZERO,
+        lights: &lights,
+        window: None,
+    };
+    render_frame(&plan, &req, &NoProgress).unwrap();
+    let strands = seen.lock().unwrap().take().unwrap();
+    let bytes: Vec<u8> = strands.gpu.as_ref().unwrap().transmittance.iter().map(|t| t[0]).collect();
+    let want: Vec<u8> = (0..13).map(|k| if k as f32 > 7.0 { 0 } else { 255 }).collect();
+    assert_eq!(bytes, want);
+    // Points 0, 2, ..., 12 and the one between 6 and 8, whose rays disagree.
+    assert_eq!(rays.load(Ordering::Relaxed), 8);
+}
